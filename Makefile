@@ -1,0 +1,48 @@
+# headpose: `make notebooks` runs the whole chain, `make test` is what CI runs.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+NOTEBOOKS := $(sort $(wildcard notebooks/[0-9][0-9]_*.ipynb))
+HEADPOSE_CORPUS ?= data/synthetic
+PROFILE ?= quick
+SEED ?= 0
+export HEADPOSE_CORPUS
+# keep the two cores for the work itself: no oversubscription by BLAS or torch threads
+export OMP_NUM_THREADS ?= 2
+export MPLBACKEND ?= Agg
+
+.PHONY: install corpus notebooks test unit nbval clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+corpus: install
+	@if [ -f "$(HEADPOSE_CORPUS)/corpus.json" ]; then echo "corpus: $(HEADPOSE_CORPUS) exists"; \
+	else $(VENV)/bin/headpose corpus generate --profile $(PROFILE) --seed $(SEED) --out "$(HEADPOSE_CORPUS)"; fi
+	$(VENV)/bin/headpose corpus prepare "$(HEADPOSE_CORPUS)"
+
+notebooks: corpus
+	mkdir -p build/notebooks
+	@set -e; for nb in $(NOTEBOOKS); do \
+		echo "== $$nb"; \
+		$(VENV)/bin/papermill -k python3 --cwd notebooks "$$nb" "build/notebooks/$$(basename $$nb)"; \
+	done
+
+unit: install
+	$(PY) -m pytest tests -q
+
+nbval: install
+	$(PY) -m pytest --nbval --nbval-current-env notebooks -q
+
+test: install
+	$(PY) -m pytest tests -q
+	$(PY) -m pytest --nbval --nbval-current-env notebooks -q
+
+clean:
+	rm -rf build "$(HEADPOSE_CORPUS)/derived"

@@ -1,0 +1,128 @@
+"""The generator's known truth: true rotations, latent events and true alternative motions for the same speech.
+
+Only a synthetic corpus has it (`Corpus.synthetic`). An alternative redraws the head motion of a session from
+its stored script with a new motion seed, so the K alternatives are K samples of p(motion | speech): their
+mean is the conditional mean (the best any predictor can do in mean squared error) and their spread is
+the true diversity a generative model should reproduce.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from . import motion
+from .corpus import Corpus, Utterance
+from .errors import HeadposeError
+from .script import ACTORS, Script
+from .seeding import rng
+
+
+def _truth_dir(corpus: Corpus) -> Path:
+    """The truth/ folder, or a clear error for a corpus without one."""
+    if not corpus.synthetic:
+        raise HeadposeError(corpus.root / "truth", "this corpus has no known truth (only a synthetic corpus does)")
+    return corpus.root / "truth"
+
+
+@lru_cache(maxsize=8)
+def _generator_info(path: Path) -> dict:
+    """generator.json, parsed once."""
+    return json.loads(path.read_text())
+
+
+def generator_info(corpus: Corpus) -> dict:
+    """The profile, seed, styles and capture noise that made the corpus."""
+    return _generator_info(_truth_dir(corpus) / "generator.json")
+
+
+def styles(corpus: Corpus) -> dict:
+    """The motion styles of actors 0 (A) and 1 (B) that made the corpus."""
+    from .generator import styles_from_json
+    return styles_from_json(generator_info(corpus)["styles"])
+
+
+def session_truth(corpus: Corpus, session: str) -> dict:
+    """The stored truth of one session: pose_A, pose_B (degrees), events and the script."""
+    with np.load(_truth_dir(corpus) / f"{session}.npz") as z:
+        return {k: z[k] for k in z.files}
+
+
+def script(corpus: Corpus, session: str) -> Script:
+    """The conversation script of one session."""
+    return Script.from_npz(session_truth(corpus, session), prefix="script_")
+
+
+def true_pose(corpus: Corpus, session: str, actor: str) -> np.ndarray:
+    """The true head rotation (n_frames, 3) in degrees, before tracking noise."""
+    return session_truth(corpus, session)[f"pose_{actor}"].astype(np.float64)
+
+
+def alternatives(corpus: Corpus, session: str, k: int, actor: str, first: int = 0) -> np.ndarray:
+    """K true alternative rotations (k, n_frames, 3) in degrees of `actor` for the session's same speech."""
+    info = generator_info(corpus)
+    sc = script(corpus, session)
+    st = styles(corpus)[ACTORS.index(actor)]
+    s_index = int(session.lstrip("s"))
+    n_frames = corpus.session(session).n_frames
+    out = np.empty((k, n_frames, 3))
+    for j in range(k):
+        r = rng(info["seed"], "alternative", s_index, first + j, ACTORS.index(actor))
+        out[j] = motion.draw_motion(sc, ACTORS.index(actor), st, n_frames, r)[0]
+    return out
+
+
+def utterance_alternatives(corpus: Corpus, utt: Utterance, role: str, k: int) -> np.ndarray:
+    """K true alternatives (k, n_frames, 3) degrees of an utterance's speaker or listener track."""
+    actor = utt.speaker if role == "speaker" else utt.listener
+    return alternatives(corpus, utt.session, k, actor)[:, utt.start_frame:utt.end_frame]
+
+
+def failures(corpus: Corpus) -> list[dict]:
+    """The deliberately failed reconstructions: utt_id, actor, kind, start_frame, end_frame, description."""
+    with (_truth_dir(corpus) / "failures.csv").open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def failed_utterances(corpus: Corpus) -> set[str]:
+    """Ids of utterances whose speaker or listener track overlaps an injected failure."""
+    broken = {}
+    for row in failures(corpus):
+        sid = row["utt_id"].split("_")[0]
+        broken.setdefault((sid, row["actor"]), []).append((int(row["start_frame"]), int(row["end_frame"])))
+    out = set()
+    for u in corpus.utterances:
+        for actor in ACTORS:
+            for a, b in broken.get((u.session, actor), []):
+                if a < u.end_frame and b > u.start_frame:
+                    out.add(u.utt_id)
+    return out
+
+
+def explained_variance(corpus: Corpus, k: int = 16, sessions: list[str] | None = None) -> dict[str, np.ndarray]:
+    """Share of motion variance explained by the speech, var(E[x | speech]) / var(x), per role and axis.
+
+    From k alternatives per session: the within-speech variance w is their variance around their mean, the
+    total is the variance of all alternatives pooled, and the conditional mean's variance is total - w.
+    Only frames inside utterances count, split by the actor's role.
+    """
+    within = {r: [] for r in motion.ROLES}
+    pooled = {r: [] for r in motion.ROLES}
+    for sess in corpus.sessions if sessions is None else [corpus.session(s) for s in sessions]:
+        for actor in ACTORS:
+            alt = alternatives(corpus, sess.session_id, k, actor)  # (k, n_frames, 3)
+            for u in sess.utterances:
+                role = "speaker" if u.speaker == actor else "listener"
+                seg = alt[:, u.start_frame:u.end_frame]  # (k, T, 3)
+                within[role].append(seg.var(axis=0, ddof=1))  # (T, 3)
+                pooled[role].append(seg.reshape(-1, 3))
+    out = {}
+    for role in motion.ROLES:
+        w = np.concatenate(within[role]).mean(0)
+        total = np.concatenate(pooled[role]).var(0)
+        out[role] = 1.0 - w / total
+    return out
