@@ -1,7 +1,7 @@
 """Calibrate the generator's motion gains so the corpus reproduces the paper's Table 1.
 
 Knobs, as log multipliers of a base style's gains: per actor, role and axis a gesture gain, a head-bob gain
-and a tremor gain (36), and per axis the speech-linked posture (3), which sets how large the slow motion is
+and a tremor gain (36), and per actor and axis the slow motion (6: speech-linked posture and random sway together), which sets how large the slow motion is
 against the fast. Targets: the 24 cells of Table 1. The motion is drawn with fixed seeds (common random
 numbers), so the cells are smooth functions of the gains; damped Gauss-Newton steps with a finite-difference
 Jacobian fit them. Table 1 is in normalised units, so the overall size of each axis is free: at the end every
@@ -33,17 +33,18 @@ def _sessions(seed: int, n_sessions: int, utts: int):
 
 
 TARGET_STD_DEG = np.array([5.0, 8.0, 3.5])  # global std of nod, yaw and roll after calibration
-N_KNOBS = 39
+N_KNOBS = 42
 
 
 def _apply(styles: dict, knobs: np.ndarray, axis_scale: np.ndarray | None = None) -> dict:
-    """Styles with knobs = log multipliers [gesture (actor, role, 3), bob (..), tremor (..), posture (3)]."""
+    """Styles with knobs = log multipliers [gesture (actor, role, 3), bob (..), tremor (..), posture (actor, 3)]."""
     g, m, tr = (np.exp(knobs[12 * i:12 * (i + 1)]).reshape(2, 2, 3) for i in range(3))
-    post = np.exp(knobs[36:39])
+    post = np.exp(knobs[36:42]).reshape(2, 3)
     scale = np.ones(3) if axis_scale is None else axis_scale
     out = {}
     for a in (0, 1):
-        st = replace(styles[a], posture_deg=tuple(np.asarray(styles[a].posture_deg) * post))
+        st = replace(styles[a], posture_deg=tuple(np.asarray(styles[a].posture_deg) * post[a]),
+                     sway_deg=tuple(np.asarray(styles[a].sway_deg) * post[a]))
         out[a] = st.scaled(g[a], m[a], tr[a], scale)
     return out
 

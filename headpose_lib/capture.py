@@ -21,8 +21,8 @@ from scipy.signal import lfilter
 from headpose_lib import face
 from headpose_lib.errors import HeadposeError
 from headpose_lib.rotation import euler_to_matrix
-
 from headpose_lib.script import FPS
+
 PIVOT_IN_CAMERA_MM = np.array([0.0, -60.0, -850.0])  # the head pivot sits 85 cm in front of the camera
 CHUNK_FRAMES = 65536
 

@@ -53,7 +53,7 @@ BASE_STYLES = {
     0: motion.Style(roll_side=1.0, gaze_side=1.0, f_natural=2.6, damping=0.7, nod_dur=0.3, nod_lag=0.08,
                     p_backchannel=0.7, glance_rate=0.2),
     1: motion.Style(roll_side=-1.0, gaze_side=-1.0, f_natural=2.2, damping=0.65, nod_dur=0.36, nod_lag=0.11, nod_deg=5.0,
-                    p_backchannel=0.55, bc_latency=0.45, glance_rate=0.1),
+                    p_backchannel=0.55, bc_latency=0.45, glance_rate=0.3),
 }
 CAPTURE_NOISE = capture.CaptureNoise(landmark_std_mm=0.012, depth_factor=1.5, jitter_deg=(0.004, 0.004, 0.004),
                                      jitter_corr=0.0, translation_std_mm=0.01)
@@ -62,10 +62,10 @@ CAPTURE_ANGLE_NOISE = 0.01  # degrees: std of (recovered - true) rotation that C
 CALIBRATED: dict = {
     0: dict(gesture_gain=((0.4922, 0.2145, 5.2966), (0.4169, 3.1027, 7.9727)),
             micro_gain=((0.5171, 2.3697, 3.5059), (0.2293, 1.4937, 0.1892)),
-            tremor_gain=((0.5171, 2.3697, 3.5059), (0.2293, 1.4937, 0.1892)), posture_deg=(45.42, 1.56, 14.975)),
+            tremor_gain=((0.5171, 2.3697, 3.5059), (0.2293, 1.4937, 0.1892)), posture_deg=(9.0, 3.0, 4.0), sway_deg=(6.0, 2.0, 2.5)),
     1: dict(gesture_gain=((2.2746, 0.0986, 5.2864), (0.3207, 0.8397, 7.6089)),
             micro_gain=((5.1172, 3.1551, 2.603), (2.769, 1.4637, 1.9329)),
-            tremor_gain=((5.1172, 3.1551, 2.603), (2.769, 1.4637, 1.9329)), posture_deg=(45.42, 1.56, 14.975)),
+            tremor_gain=((5.1172, 3.1551, 2.603), (2.769, 1.4637, 1.9329)), posture_deg=(9.0, 3.0, 4.0), sway_deg=(6.0, 2.0, 2.5)),
 }
 DEFAULT_STYLES = {a: replace(BASE_STYLES[a], **CALIBRATED.get(a, {})) for a in BASE_STYLES}
 

@@ -35,6 +35,7 @@ from .script import FPS, Script, backchannel_cues
 
 ROLES = ("speaker", "listener")
 LIMITS = np.array([35.0, 60.0, 30.0])  # anatomical range of nod, yaw and roll, degrees
+POSTURE_TAU = 0.4  # seconds: how slowly the speech-linked posture follows the speech
 
 
 @dataclass(frozen=True)
@@ -122,7 +123,7 @@ def gesture_tracks(script: Script, actor: int, style: Style, n_frames: int, rng:
     """Gesture targets and micro-motion of `actor` (0 = A, 1 = B) for one session."""
     g = np.asarray(style.gesture_gain)  # (role, axis)
     m = np.asarray(style.micro_gain)
-    tg = np.asarray(style.tremor_gain)
+    tr = np.asarray(style.tremor_gain)
     target = np.zeros((n_frames, 3))
     direct = np.zeros((n_frames, 3))
     role = role_frames(script, actor, n_frames)
@@ -175,11 +176,11 @@ def gesture_tracks(script: Script, actor: int, style: Style, n_frames: int, rng:
                     _pulse(target[:, 0], script.syl_end[s] + 0.2, 0.3, g[1, 0] * 0.5 * style.bc_nod_deg * script.syl_accent[s])
             t0, t1 = script.utt_start[u], script.utt_end[u]
             n_glance = rng.poisson(style.glance_rate * (t1 - t0))
-            for tg in rng.uniform(t0, t1, n_glance):
-                _pulse(target[:, 1], tg, rng.uniform(0.6, 1.5), g[1, 1] * style.glance_deg * rng.standard_normal())
+            for t_glance in rng.uniform(t0, t1, n_glance):
+                _pulse(target[:, 1], t_glance, rng.uniform(0.6, 1.5), g[1, 1] * style.glance_deg * rng.standard_normal())
     # fast tremor in both roles, stronger while speaking
     tremor = rng.standard_normal((n_frames, 3)) * style.tremor_deg
-    gain = np.where(role[:, None] == 1, tg[1], tg[0])  # (n_frames, 3)
+    gain = np.where(role[:, None] == 1, tr[1], tr[0])  # (n_frames, 3)
     direct += lfilter([0.5], [1.0, -0.5], tremor, axis=0) * gain
     return Tracks(target=target, direct=direct, role=role,
                   events={"nods": np.asarray(nods), "backchannels": np.asarray(cues_used)})
@@ -189,8 +190,9 @@ def posture(script: Script, actor: int, style: Style, n_frames: int) -> np.ndarr
     """The speech-linked posture (n_frames, 3): a deterministic function of the script, so it is predictable.
 
     Speaking: the head sinks over each falling phrase with the pitch and lifts over a rising one (x), looks
-    away from the partner at each phrase start and comes back by its end (y), and tilts to the actor's side
-    with arousal (z). Listening: the head leans in (x) and tilts (z) with the speaker's arousal.
+    away from the partner during each phrase and comes back at its end (y), and tilts to the actor's side
+    with arousal (z). Listening: the head leans in (x) and tilts (z) with the speaker's arousal. Posture
+    changes slowly: the result is smoothed with a time constant of POSTURE_TAU seconds.
     """
     out = np.zeros((n_frames, 3))
     t = np.arange(n_frames) / FPS
@@ -203,12 +205,14 @@ def posture(script: Script, actor: int, style: Style, n_frames: int) -> np.ndarr
             for p in np.flatnonzero(script.phr_utt == u):
                 j0, j1 = np.searchsorted(t, [script.phr_start[p], script.phr_end[p]])
                 ph = (t[j0:j1] - script.phr_start[p]) / max(script.phr_end[p] - script.phr_start[p], 1e-3)
-                out[j0:j1, 0] += px * (0.4 + a) * (ph - 0.5) * (-1.0 if script.phr_rise[p] else 1.0)
-                out[j0:j1, 1] += py * style.gaze_side * (0.5 + a) * (1.0 - ph)
+                hump = np.sin(np.pi * ph)  # rises from and returns to zero within the phrase
+                out[j0:j1, 0] += px * (0.4 + a) * hump * (-1.0 if script.phr_rise[p] else 1.0)
+                out[j0:j1, 1] += py * style.gaze_side * (0.5 + a) * hump
         else:
             out[i0:i1, 0] += 0.5 * px * a
             out[i0:i1, 2] += 0.5 * pz * style.roll_side * a
-    return out
+    alpha = np.exp(-1.0 / (POSTURE_TAU * FPS))
+    return lfilter([1.0 - alpha], [1.0, -alpha], out, axis=0)
 
 
 def slow_components(script: Script, actor: int, style: Style, n_frames: int, rng: np.random.Generator) -> np.ndarray:

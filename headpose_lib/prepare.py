@@ -18,6 +18,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import os
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -49,6 +50,14 @@ class Prepared:
         """Rotation of a whole session (n_frames, 3), normalised or in degrees."""
         x = np.load(self.root / f"pose_{session}_{actor}.npy")
         return (x - self.mean) / self.std if normalised else x
+
+    def reference(self, actor: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """The actor's frontal reference shape (62, 3) and the chosen points, or None for a pose-only actor."""
+        path = self.root / f"reference_{actor}.npy"
+        if not path.is_file():
+            return None
+        points = json.loads((self.root / "prepared.json").read_text())["points"][actor]
+        return np.load(path), np.asarray(points)
 
     def utterances(self, kept: bool = True) -> list[Utterance]:
         """The utterances (only the kept ones by default)."""
@@ -108,6 +117,7 @@ def _actor_rotations(corpus: Corpus, actor: str, sessions) -> dict[str, np.ndarr
     for s in progress(with_landmarks, desc=f"Procrustes, actor {actor}", unit="session"):
         out[s.session_id] = procrustes.recover_rotation(_checked_landmarks(s, actor), points, reference).astype(np.float32)
     out["_points"] = points
+    out["_reference"] = reference
     return out
 
 
@@ -171,6 +181,7 @@ def prepare(corpus_path=None, z_threshold: float = 8.0, force: bool = False) -> 
     validate(corpus)
     rotations = {a: _actor_rotations(corpus, a, corpus.sessions) for a in ACTORS}
     points = {a: rotations[a].pop("_points", None) for a in ACTORS}
+    references = {a: rotations[a].pop("_reference", None) for a in ACTORS}
     utts = corpus.utterances
     flags, reasons = find_outliers(rotations, utts, z_threshold)
     kept = [u for u, f in zip(utts, flags) if not f]
@@ -180,10 +191,15 @@ def prepare(corpus_path=None, z_threshold: float = 8.0, force: bool = False) -> 
     mean, std = frames.mean(0), frames.std(0)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".prepared-", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    tmp.chmod(0o777 & ~umask)  # mkdtemp makes 0700; give the folder the usual permissions
     try:
         for a in ACTORS:
             for sid, x in rotations[a].items():
                 save_npy(tmp / f"pose_{sid}_{a}.npy", x.astype(np.float32))
+            if references[a] is not None:  # the frontal reference shape that zero rotation means
+                save_npy(tmp / f"reference_{a}.npy", references[a])
         with (tmp / "utterances.csv").open("w", newline="") as f:
             w = csv.writer(f, lineterminator="\n")
             w.writerow(["utt_id", "session", "speaker", "start_frame", "end_frame", "kept", "reason"])

@@ -126,3 +126,18 @@ def explained_variance(corpus: Corpus, k: int = 16, sessions: list[str] | None =
         total = np.concatenate(pooled[role]).var(0)
         out[role] = 1.0 - w / total
     return out
+
+
+def recovery_error(corpus: Corpus, prepared, session: str, actor: str) -> np.ndarray:
+    """Recovered minus true rotation (n_frames, 3) degrees, after turning the reference into the template's frame.
+
+    The recovered angles are relative to the frontal reference (the actor's average pose); with the rotation
+    R_off between the template and that reference, R_true = R_recovered R_off, so the comparison is exact
+    even for large angles (Euler angles do not add).
+    """
+    from . import face, procrustes
+    from .rotation import euler_to_matrix, matrix_to_euler
+    ref, points = prepared.reference(actor)
+    r_off, _ = procrustes.kabsch(ref[points], face.template(actor)[points])  # ref ~ template R_off^T + t
+    rec = euler_to_matrix(prepared.pose(session, actor, normalised=False)) @ r_off
+    return matrix_to_euler(rec) - true_pose(corpus, session, actor)
