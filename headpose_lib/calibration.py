@@ -18,7 +18,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import motion, stats
+from . import motion, procrustes, stats
+from .rotation import euler_to_matrix, matrix_to_euler
 from .script import FPS, draw_session, n_frames_for_duration
 from .seeding import rng
 
@@ -52,10 +53,17 @@ def _apply(styles: dict, knobs: np.ndarray, axis_scale: np.ndarray | None = None
 def corpus_table(styles: dict, sessions, seed: int, angle_noise: float, return_std: bool = False):
     """Table 1 as a (4, 2, 3) array for the calibration corpus drawn with `styles` (and the global std)."""
     groups = {g: [] for g in stats.GROUPS}
+    drawn = [[motion.draw_motion(sc, a, styles[a], n, rng(seed, "calibration-motion", i, a))[0] for a in (0, 1)]
+             for i, (sc, n) in enumerate(sessions)]
+    # as preparation does, express each actor's rotation relative to its chordal mean pose
+    for a in (0, 1):
+        r_bar = procrustes.chordal_mean(euler_to_matrix(np.concatenate([d[a] for d in drawn])))
+        for d in drawn:
+            d[a] = matrix_to_euler(euler_to_matrix(d[a]) @ r_bar.T)
     for i, (sc, n) in enumerate(sessions):
         poses = []
         for a in (0, 1):
-            p, _ = motion.draw_motion(sc, a, styles[a], n, rng(seed, "calibration-motion", i, a))
+            p = drawn[i][a]
             poses.append(p + angle_noise * rng(seed, "calibration-noise", i, a).standard_normal(p.shape))
         for u in range(len(sc.utt_start)):
             i0, i1 = int(round(sc.utt_start[u] * FPS)), int(round(sc.utt_end[u] * FPS))
@@ -68,11 +76,11 @@ def corpus_table(styles: dict, sessions, seed: int, angle_noise: float, return_s
     return (table, sd) if return_std else table
 
 
-def calibrate(base_styles: dict, seed: int = 1234, n_sessions: int = 40, utts: int = 10, iters: int = 8,
+def calibrate(base_styles: dict, seed: int = 1234, n_sessions: int = 40, utts: int = 12, iters: int = 8,
               angle_noise: float = 0.0, verbose: bool = True) -> tuple[dict, np.ndarray]:
     """Fit the gains of `base_styles`; returns the calibrated styles and the final ratio table."""
     target = np.log(stats.as_array(stats.load_paper_tables()["table1_corpus"])).ravel()
-    sessions = _sessions(seed, n_sessions, utts)
+    sessions = _sessions(seed, n_sessions, utts)  # the quick profile's session length
     knobs = np.zeros(N_KNOBS)
 
     def f(k):

@@ -60,12 +60,14 @@ CAPTURE_NOISE = capture.CaptureNoise(landmark_std_mm=0.012, depth_factor=1.5, ji
 CAPTURE_ANGLE_NOISE = 0.01  # degrees: std of (recovered - true) rotation that CAPTURE_NOISE gives, per axis
 # Gains fitted to the paper's Table 1 by `python -m headpose_lib.calibration` (see that module).
 CALIBRATED: dict = {
-    0: dict(gesture_gain=((0.4922, 0.2145, 5.2966), (0.4169, 3.1027, 7.9727)),
-            micro_gain=((0.5171, 2.3697, 3.5059), (0.2293, 1.4937, 0.1892)),
-            tremor_gain=((0.5171, 2.3697, 3.5059), (0.2293, 1.4937, 0.1892)), posture_deg=(9.0, 3.0, 4.0), sway_deg=(6.0, 2.0, 2.5)),
-    1: dict(gesture_gain=((2.2746, 0.0986, 5.2864), (0.3207, 0.8397, 7.6089)),
-            micro_gain=((5.1172, 3.1551, 2.603), (2.769, 1.4637, 1.9329)),
-            tremor_gain=((5.1172, 3.1551, 2.603), (2.769, 1.4637, 1.9329)), posture_deg=(9.0, 3.0, 4.0), sway_deg=(6.0, 2.0, 2.5)),
+    0: dict(gesture_gain=((2.47367, 0.873555, 2.112937), (0.997657, 15.131066, 5.148128)),
+            micro_gain=((1.234405, 8.714686, 1.791829), (0.925995, 4.02763, 0.096698)),
+            tremor_gain=((1.362136, 0.531777, 1.371779), (0.890839, 6.517884, 0.293226)),
+            posture_deg=(7.112147, 3.088367, 1.543965), sway_deg=(4.741431, 2.058909, 0.964977)),
+    1: dict(gesture_gain=((2.163033, 0.263404, 2.01875), (1.41372, 3.439011, 2.582448)),
+            micro_gain=((2.898061, 10.962319, 1.330368), (11.182202, 3.946738, 0.987885)),
+            tremor_gain=((2.896286, 7.788782, 1.096329), (1.707964, 4.593092, 0.870513)),
+            posture_deg=(6.643254, 4.628265, 7.044068), sway_deg=(4.428836, 3.08551, 4.402541)),
 }
 DEFAULT_STYLES = {a: replace(BASE_STYLES[a], **CALIBRATED.get(a, {})) for a in BASE_STYLES}
 

@@ -216,12 +216,13 @@ def posture(script: Script, actor: int, style: Style, n_frames: int) -> np.ndarr
 
 
 def slow_components(script: Script, actor: int, style: Style, n_frames: int, rng: np.random.Generator) -> np.ndarray:
-    """Speech-linked posture plus a random slow sway (Ornstein-Uhlenbeck, time constant 2 s)."""
+    """Speech-linked posture plus a random slow sway (Ornstein-Uhlenbeck, time constant 2 s, smoothed)."""
     tau = 2.0 * FPS
     alpha = np.exp(-1.0 / tau)
     w = rng.standard_normal((n_frames, 3)) * np.sqrt(1 - alpha**2) * np.asarray(style.sway_deg)
     sway = lfilter([1.0], [1.0, -alpha], w, axis=0)
-    return sway + posture(script, actor, style, n_frames)
+    beta = np.exp(-1.0 / (POSTURE_TAU * FPS))  # smoothed like the posture: the sway is slow, not jittery
+    return lfilter([1.0 - beta], [1.0, -beta], sway, axis=0) + posture(script, actor, style, n_frames)
 
 
 def head_dynamics(target: np.ndarray, f_natural: float, damping: float) -> np.ndarray:
