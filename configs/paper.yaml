@@ -6,3 +6,11 @@
 # 02 motion statistics
 N_ALTERNATIVES: 32        # true alternatives per session for the explained variance
 EV_SESSIONS: 300          # every session of the paper profile
+# 05 BLSTM (section 7: n = 129, k = 9; the protocol runs to the end)
+N_STEPS: 129
+SPAN_K: 9
+N_HIDDEN: 128
+N_LAYERS: 2
+MAX_EPOCHS: null
+PATIENCE: 5
+N_ALTERNATIVES: 32

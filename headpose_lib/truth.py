@@ -141,3 +141,33 @@ def recovery_error(corpus: Corpus, prepared, session: str, actor: str) -> np.nda
     r_off, _ = procrustes.kabsch(ref[points], face.template(actor)[points])  # ref ~ template R_off^T + t
     rec = euler_to_matrix(prepared.pose(session, actor, normalised=False)) @ r_off
     return matrix_to_euler(rec) - true_pose(corpus, session, actor)
+
+
+def _frame_offset(prepared, actor: str) -> np.ndarray:
+    """R_off with R_recovered = R_true R_off^T: the template frame seen from the prepared reference."""
+    from . import face, procrustes
+    ref, points = prepared.reference(actor)
+    return procrustes.kabsch(ref[points], face.template(actor)[points])[0]
+
+
+def prepared_alternatives(corpus: Corpus, prepared, utt: Utterance, role: str, k: int) -> np.ndarray:
+    """K true alternatives (k, n_frames, 3) of an utterance's track in the prepared corpus's normalised units."""
+    from .rotation import euler_to_matrix, matrix_to_euler
+    actor = utt.speaker if role == "speaker" else utt.listener
+    alt = utterance_alternatives(corpus, utt, role, k)  # (k, T, 3) degrees, template frame
+    rec = matrix_to_euler(euler_to_matrix(alt) @ _frame_offset(prepared, actor).T)  # as preparation sees it
+    return (rec - prepared.mean) / prepared.std
+
+
+def best_mse(corpus: Corpus, prepared, utterances: list[Utterance], role: str, k: int = 16) -> np.ndarray:
+    """The best achievable MSE per axis (normalised units): the recorded track against E[track | speech].
+
+    E[track | speech] is estimated by the mean of k alternatives; the recorded track is an independent draw,
+    so the raw error overstates the floor by (1 + 1/k), which is divided out.
+    """
+    err, n = np.zeros(3), 0
+    for u in utterances:
+        mean = prepared_alternatives(corpus, prepared, u, role, k).mean(0)  # (T, 3)
+        err += ((prepared.track(u, role) - mean) ** 2).sum(0)
+        n += u.n_frames
+    return err / n * k / (k + 1)
