@@ -51,23 +51,23 @@ PROFILES = {
 # Hand-set styles: A (female) moves faster and tilts to her right, B (male) is slower, with bigger nods.
 BASE_STYLES = {
     0: motion.Style(roll_side=1.0, gaze_side=1.0, f_natural=2.6, damping=0.7, nod_dur=0.3, nod_lag=0.08,
-                    p_backchannel=0.7, glance_rate=0.2),
+                    p_backchannel=0.9, glance_rate=0.6),
     1: motion.Style(roll_side=-1.0, gaze_side=-1.0, f_natural=2.2, damping=0.65, nod_dur=0.36, nod_lag=0.11, nod_deg=5.0,
-                    p_backchannel=0.55, bc_latency=0.45, glance_rate=0.3),
+                    p_backchannel=0.8, bc_latency=0.45, glance_rate=0.3),
 }
 CAPTURE_NOISE = capture.CaptureNoise(landmark_std_mm=0.012, depth_factor=1.5, jitter_deg=(0.004, 0.004, 0.004),
                                      jitter_corr=0.0, translation_std_mm=0.01)
 CAPTURE_ANGLE_NOISE = 0.01  # degrees: std of (recovered - true) rotation that CAPTURE_NOISE gives, per axis
 # Gains fitted to the paper's Table 1 by `python -m headpose_lib.calibration` (see that module).
 CALIBRATED: dict = {
-    0: dict(gesture_gain=((2.47367, 0.873555, 2.112937), (0.997657, 15.131066, 5.148128)),
-            micro_gain=((1.234405, 8.714686, 1.791829), (0.925995, 4.02763, 0.096698)),
-            tremor_gain=((1.362136, 0.531777, 1.371779), (0.890839, 6.517884, 0.293226)),
-            posture_deg=(7.112147, 3.088367, 1.543965), sway_deg=(4.741431, 2.058909, 0.964977)),
-    1: dict(gesture_gain=((2.163033, 0.263404, 2.01875), (1.41372, 3.439011, 2.582448)),
-            micro_gain=((2.898061, 10.962319, 1.330368), (11.182202, 3.946738, 0.987885)),
-            tremor_gain=((2.896286, 7.788782, 1.096329), (1.707964, 4.593092, 0.870513)),
-            posture_deg=(6.643254, 4.628265, 7.044068), sway_deg=(4.428836, 3.08551, 4.402541)),
+    0: dict(gesture_gain=((2.401143, 2.081404, 2.16167), (0.883134, 4.370801, 2.687982)),
+            micro_gain=((1.356621, 10.826273, 1.45199), (1.003433, 4.432878, 0.078357)),
+            tremor_gain=((1.494292, 0.541902, 1.388388), (0.913592, 6.556143, 0.45887)),
+            posture_deg=(11.392861, 2.687014, 0.85482), sway_deg=(3.9875, 0.940454, 0.299187)),
+    1: dict(gesture_gain=((2.115091, 0.248275, 2.123537), (1.060023, 2.432925, 1.811081)),
+            micro_gain=((2.993469, 13.094574, 1.07805), (12.117333, 4.343848, 0.800522)),
+            tremor_gain=((3.080572, 6.806902, 1.143478), (1.781434, 4.655265, 0.895083)),
+            posture_deg=(12.60553, 2.503998, 10.966557), sway_deg=(4.411936, 0.876399, 3.838294)),
 }
 DEFAULT_STYLES = {a: replace(BASE_STYLES[a], **CALIBRATED.get(a, {})) for a in BASE_STYLES}
 

@@ -6,10 +6,11 @@ Speaking
 - nod: each pitch accent triggers a nod with probability `p_nod`, `nod_lag` seconds after the accent's F0
   peak (plus jitter), its size growing with accent strength and utterance arousal; a phrase-final fall adds
   a small nod, a question rise lifts the head.
-- yaw: each phrase starts with a shift to a new yaw target; emphatic accents in aroused speech sometimes
-  add a short head shake.
+- yaw: each phrase starts with a shift of random size towards the actor's side; emphatic accents in aroused
+  speech sometimes add a short head shake.
 - roll: accents tilt the head towards the actor's preferred side with probability `p_roll_side`.
-- micro-motion: a head bob with every syllable's energy, plus fast tremor.
+- micro-motion: a head bob with every syllable (a nod, and a yaw swinging left and right with the syllable
+  rhythm), plus fast tremor.
 Listening
 - backchannel nods: each cue (a phrase-final fall into a pause after at least 1 s of speech, in the spirit
   of Ward and Tsukahara) triggers a nod with probability `p_backchannel` after a log-normal latency,
@@ -43,7 +44,7 @@ class Style:
     """One actor's way of moving; gains are per role (speaker, listener) and per axis (x, y, z)."""
 
     gesture_gain: tuple = ((1.0, 1.0, 1.0), (1.0, 1.0, 1.0))  # scales all gestures of a role and axis
-    micro_gain: tuple = ((1.0, 1.0, 1.0), (1.0, 1.0, 1.0))    # scales the per-syllable head bob
+    micro_gain: tuple = ((1.0, 1.0, 1.0), (1.0, 1.0, 1.0))    # scales the per-syllable head bob (speaking only)
     tremor_gain: tuple = ((1.0, 1.0, 1.0), (1.0, 1.0, 1.0))   # scales the fast tremor
     sway_deg: tuple = (0.6, 1.0, 0.4)   # std of the random slow sway per axis
     posture_deg: tuple = (3.0, 6.0, 2.0)  # size of the speech-linked posture per axis
@@ -134,17 +135,19 @@ def gesture_tracks(script: Script, actor: int, style: Style, n_frames: int, rng:
         if script.utt_speaker[u] == actor:  # speaking
             for p in np.flatnonzero(script.phr_utt == u):
                 t0, t1 = script.phr_start[p], script.phr_end[p]
-                _step(target[:, 1], t0, t1 + 0.3, g[0, 1] * style.yaw_shift_deg * rng.standard_normal())
+                # a yaw shift towards the actor's side, of random size
+                _step(target[:, 1], t0, t1 + 0.3, g[0, 1] * style.yaw_shift_deg * style.gaze_side * rng.lognormal(0.0, 0.5))
                 if script.phr_rise[p]:  # question rise: the head lifts
                     _pulse(target[:, 0], t1 - 0.3, 0.5, -g[0, 0] * 0.6 * style.nod_deg * (0.6 + 0.8 * a))
                 else:  # phrase-final fall: a small nod
                     _pulse(target[:, 0], t1 - 0.15, 0.4, g[0, 0] * 0.4 * style.nod_deg * (0.6 + 0.8 * a))
-            for s in np.flatnonzero(syl_utt == u):
+            for n_syl, s in enumerate(np.flatnonzero(syl_utt == u)):
                 acc = script.syl_accent[s]
                 centre = 0.5 * (script.syl_vowel[s] + script.syl_end[s])
                 # per-syllable bob with the syllable's energy (micro-motion)
                 _pulse(direct[:, 0], script.syl_vowel[s], 0.16, m[0, 0] * style.bob_deg * (0.5 + acc))
-                _pulse(direct[:, 1], script.syl_vowel[s], 0.16, m[0, 1] * style.bob_deg * rng.standard_normal())
+                # the yaw bob swings left and right with the syllable rhythm
+                _pulse(direct[:, 1], script.syl_vowel[s], 0.16, m[0, 1] * style.bob_deg * (-1.0) ** n_syl * rng.lognormal(0.0, 0.3))
                 if acc <= 0:
                     continue
                 size = acc * (0.5 + a)
@@ -189,7 +192,8 @@ def gesture_tracks(script: Script, actor: int, style: Style, n_frames: int, rng:
 def posture(script: Script, actor: int, style: Style, n_frames: int) -> np.ndarray:
     """The speech-linked posture (n_frames, 3): a deterministic function of the script, so it is predictable.
 
-    Speaking: the head sinks over each falling phrase with the pitch and lifts over a rising one (x), looks
+    Speaking: the head sinks through each phrase as the pitch declines (x; a question's final rise lifts it
+    again, see `gesture_tracks`), looks
     away from the partner during each phrase and comes back at its end (y), and tilts to the actor's side
     with arousal (z). Listening: the head leans in (x) and tilts (z) with the speaker's arousal. Posture
     changes slowly: the result is smoothed with a time constant of POSTURE_TAU seconds.
@@ -206,10 +210,10 @@ def posture(script: Script, actor: int, style: Style, n_frames: int) -> np.ndarr
                 j0, j1 = np.searchsorted(t, [script.phr_start[p], script.phr_end[p]])
                 ph = (t[j0:j1] - script.phr_start[p]) / max(script.phr_end[p] - script.phr_start[p], 1e-3)
                 hump = np.sin(np.pi * ph)  # rises from and returns to zero within the phrase
-                out[j0:j1, 0] += px * (0.4 + a) * hump * (-1.0 if script.phr_rise[p] else 1.0)
+                out[j0:j1, 0] += px * (0.4 + a) * hump  # the head sinks through the phrase, with the pitch
                 out[j0:j1, 1] += py * style.gaze_side * (0.5 + a) * hump
         else:
-            out[i0:i1, 0] += 0.5 * px * a
+            out[i0:i1, 0] += px * a
             out[i0:i1, 2] += 0.5 * pz * style.roll_side * a
     alpha = np.exp(-1.0 / (POSTURE_TAU * FPS))
     return lfilter([1.0 - alpha], [1.0, -alpha], out, axis=0)

@@ -104,28 +104,24 @@ def failed_utterances(corpus: Corpus) -> set[str]:
 
 
 def explained_variance(corpus: Corpus, k: int = 16, sessions: list[str] | None = None) -> dict[str, np.ndarray]:
-    """Share of motion variance explained by the speech, var(E[x | speech]) / var(x), per role and axis.
+    """Share of motion variance explained by the speech, var(E[x | speech]) / var(x), per group and axis.
 
-    From k alternatives per session: the within-speech variance w is their variance around their mean, the
-    total is the variance of all alternatives pooled, and the conditional mean's variance is total - w.
-    Only frames inside utterances count, split by the actor's role.
+    Groups are speaker_A, speaker_B, listener_A, listener_B (one actor in one role, as a single-actor model
+    sees them). From k alternatives per session: the within-speech variance w is their variance around their
+    mean, the total is the variance of all alternatives pooled, and the conditional mean's variance is total - w.
     """
-    within = {r: [] for r in motion.ROLES}
-    pooled = {r: [] for r in motion.ROLES}
+    from .stats import GROUPS
+    within = {g: [] for g in GROUPS}
+    pooled = {g: [] for g in GROUPS}
     for sess in corpus.sessions if sessions is None else [corpus.session(s) for s in sessions]:
         for actor in ACTORS:
             alt = alternatives(corpus, sess.session_id, k, actor)  # (k, n_frames, 3)
             for u in sess.utterances:
-                role = "speaker" if u.speaker == actor else "listener"
+                group = f"{'speaker' if u.speaker == actor else 'listener'}_{actor}"
                 seg = alt[:, u.start_frame:u.end_frame]  # (k, T, 3)
-                within[role].append(seg.var(axis=0, ddof=1))  # (T, 3)
-                pooled[role].append(seg.reshape(-1, 3))
-    out = {}
-    for role in motion.ROLES:
-        w = np.concatenate(within[role]).mean(0)
-        total = np.concatenate(pooled[role]).var(0)
-        out[role] = 1.0 - w / total
-    return out
+                within[group].append(seg.var(axis=0, ddof=1))  # (T, 3)
+                pooled[group].append(seg.reshape(-1, 3))
+    return {g: 1.0 - np.concatenate(within[g]).mean(0) / np.concatenate(pooled[g]).var(0) for g in GROUPS if within[g]}
 
 
 def recovery_error(corpus: Corpus, prepared, session: str, actor: str) -> np.ndarray:

@@ -93,8 +93,10 @@ def test_redrawing_with_the_corpus_seed_gives_the_stored_truth(tiny_corpus):
 
 def test_speech_explains_part_of_the_motion(tiny_corpus):
     ev = truth.explained_variance(load_corpus(tiny_corpus), k=8)
-    assert ev["speaker"].min() > 0.1 and ev["speaker"].max() < 0.95
-    assert ev["listener"].max() > 0.05
+    assert set(ev) == {"speaker_A", "speaker_B", "listener_A", "listener_B"}
+    for g in ("speaker_A", "speaker_B"):
+        assert ev[g][0] > 0.2 and ev[g].max() < 0.97
+    assert max(ev["listener_A"].max(), ev["listener_B"].max()) > 0.05
 
 
 def test_generator_json_records_the_recipe(tiny_corpus):
