@@ -44,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.set_defaults(func=_generate)
     p = corpus.add_parser("prepare", help="recover rigid rotation, remove failed reconstructions, normalise")
     p.add_argument("dir", type=Path, help="corpus folder")
-    p.add_argument("--z-threshold", type=float, default=8.0, help="robust z-score above which a track is an outlier")
+    p.add_argument("--z-threshold", type=float, default=15.0, help="robust z-score above which a track is an outlier")
     p.add_argument("--force", action="store_true", help="prepare again even if derived/prepared is current")
     p.set_defaults(func=_prepare)
     return ap

@@ -33,8 +33,10 @@ from .paths import prepared_dir
 from .progress import progress
 from .script import ACTORS
 
-PREPARED_VERSION = 1
+PREPARED_VERSION = 2
 SAMPLE_FRAMES = 20000  # frames per actor used to choose points and the reference shape
+# Failed reconstructions are gross (robust z-scores in the tens to hundreds); natural motion reaches about 10.
+Z_THRESHOLD = 15.0
 
 
 @dataclass
@@ -44,7 +46,7 @@ class Prepared:
     root: Path
     mean: np.ndarray   # (3,) degrees
     std: np.ndarray    # (3,) degrees
-    table: list[dict]  # one row per utterance: utt_id, session, speaker, start_frame, end_frame, kept, reason
+    table: list[dict]  # per utterance: utt_id, session, speaker, start_frame, end_frame, kept, max_z, reason
 
     def pose(self, session: str, actor: str, normalised: bool = True) -> np.ndarray:
         """Rotation of a whole session (n_frames, 3), normalised or in degrees."""
@@ -151,10 +153,11 @@ def outlier_features(per_track: np.ndarray) -> np.ndarray:
     return np.concatenate([std, ext.reshape(len(per_track), -1)], axis=1)
 
 
-def find_outliers(rotations: dict, utterances: list[Utterance], z_threshold: float) -> tuple[np.ndarray, list[str]]:
-    """Flag utterances whose speaker or listener track has abnormal statistics; returns (flags, reasons)."""
+def find_outliers(rotations: dict, utterances: list[Utterance], z_threshold: float):
+    """Flag utterances whose speaker or listener track has abnormal statistics: (flags, reasons, largest z)."""
     flags = np.zeros(len(utterances), dtype=bool)
     reasons = [""] * len(utterances)
+    largest = np.zeros(len(utterances))
     for actor in ACTORS:
         for role in ("speaker", "listener"):  # compare each track with the actor's other tracks in that role
             idx = [i for i, u in enumerate(utterances) if (u.speaker == actor) == (role == "speaker")]
@@ -163,13 +166,14 @@ def find_outliers(rotations: dict, utterances: list[Utterance], z_threshold: flo
             tracks = [rotations[actor][utterances[i].session][utterances[i].start_frame:utterances[i].end_frame] for i in idx]
             z = robust_z(outlier_features(stats.stats_table(tracks)))  # (n, features)
             for i, w in zip(idx, np.abs(z).max(axis=1)):
+                largest[i] = max(largest[i], w)
                 if w > z_threshold:
                     flags[i] = True
                     reasons[i] = (reasons[i] + "; " if reasons[i] else "") + f"{role} {actor} z={w:.1f}"
-    return flags, reasons
+    return flags, reasons, largest
 
 
-def prepare(corpus_path=None, z_threshold: float = 8.0, force: bool = False) -> Prepared:
+def prepare(corpus_path=None, z_threshold: float = Z_THRESHOLD, force: bool = False) -> Prepared:
     """Prepare the corpus into derived/prepared/ (idempotent: a current prepared corpus is reused)."""
     corpus = load_corpus(corpus_path)
     out = prepared_dir(corpus.root)
@@ -183,7 +187,7 @@ def prepare(corpus_path=None, z_threshold: float = 8.0, force: bool = False) -> 
     points = {a: rotations[a].pop("_points", None) for a in ACTORS}
     references = {a: rotations[a].pop("_reference", None) for a in ACTORS}
     utts = corpus.utterances
-    flags, reasons = find_outliers(rotations, utts, z_threshold)
+    flags, reasons, largest = find_outliers(rotations, utts, z_threshold)
     kept = [u for u, f in zip(utts, flags) if not f]
     if not kept:
         raise HeadposeError(corpus.root, "every utterance was flagged as a failed reconstruction")
@@ -202,9 +206,9 @@ def prepare(corpus_path=None, z_threshold: float = 8.0, force: bool = False) -> 
                 save_npy(tmp / f"reference_{a}.npy", references[a])
         with (tmp / "utterances.csv").open("w", newline="") as f:
             w = csv.writer(f, lineterminator="\n")
-            w.writerow(["utt_id", "session", "speaker", "start_frame", "end_frame", "kept", "reason"])
-            for u, flag, why in zip(utts, flags, reasons):
-                w.writerow([u.utt_id, u.session, u.speaker, u.start_frame, u.end_frame, int(not flag), why])
+            w.writerow(["utt_id", "session", "speaker", "start_frame", "end_frame", "kept", "max_z", "reason"])
+            for u, flag, z, why in zip(utts, flags, largest, reasons):
+                w.writerow([u.utt_id, u.session, u.speaker, u.start_frame, u.end_frame, int(not flag), f"{z:.2f}", why])
         write_text(tmp / "norm.json", json.dumps({"mean_deg": mean.tolist(), "std_deg": std.tolist(),
                                                   "axes": list(stats.AXES), "n_frames": int(len(frames))}, indent=1))
         info = {"version": PREPARED_VERSION, "fingerprint": fp, "z_threshold": z_threshold,
