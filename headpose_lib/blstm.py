@@ -81,6 +81,7 @@ def ensure_blstm(corpus, setup: str, window_cfg, model_cfg: BLSTMConfig, train_c
     from .feature_store import ensure_features
     from .paths import checkpoints_dir
     from .prepare import ensure_prepared
+    from .seeding import set_seed
     from .splits import ensure_splits
     from .training import load_checkpoint, train
     from .windows import WindowSet, load_sequences, masked_mse
@@ -90,6 +91,7 @@ def ensure_blstm(corpus, setup: str, window_cfg, model_cfg: BLSTMConfig, train_c
     key = _run_key(setup, _asdict(window_cfg), _asdict(model_cfg), {k: v for k, v in _asdict(train_cfg).items()
                    if k not in ("device", "prune")}, batch_size, sorted(u.utt_id for u in splits.of("train")))
     folder = checkpoints_dir(corpus) / "blstm" / f"{setup}-{key}"
+    set_seed(train_cfg.seed)  # the initial weights depend only on the configuration
     model = BLSTM(model_cfg)
     if (folder / "best.pt").is_file():
         ckpt = load_checkpoint(folder / "best.pt")
