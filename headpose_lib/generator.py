@@ -22,7 +22,7 @@ import numpy as np
 
 from . import capture, motion, speech
 from .audio import write_wav
-from .corpus import FORMAT, VERSION, Utterance, load_corpus, write_utterances
+from .corpus import FORMAT, VERSION, Utterance, write_utterances
 from .errors import HeadposeError, save_npy, save_npz, write_text
 from .progress import progress
 from .script import ACTORS, FPS, SAMPLE_RATE, Script, draw_session, n_frames_for_duration, n_samples_for_frames

@@ -1,7 +1,6 @@
 """Corpus preparation: rigid recovery, outlier removal, normalisation, and bad input."""
 
 import json
-import shutil
 
 import numpy as np
 import pytest
@@ -91,8 +90,6 @@ def test_failed_prepare_keeps_the_previous_result(corpus_copy):
     good = prepare.prepare(corpus_copy)
     before = (good.root / "norm.json").read_bytes()
     _break(corpus_copy, "nan")
-    (corpus_copy / "sessions" / "s000" / "utterances.csv").write_text(
-        (corpus_copy / "sessions" / "s000" / "utterances.csv").read_text() + "")
     with pytest.raises(HeadposeError):
         prepare.prepare(corpus_copy, force=True)
     assert (good.root / "norm.json").read_bytes() == before
