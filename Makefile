@@ -10,7 +10,6 @@ SEED ?= 0
 export HEADPOSE_CORPUS
 # keep the two cores for the work itself: no oversubscription by BLAS or torch threads
 export OMP_NUM_THREADS ?= 2
-export MPLBACKEND ?= Agg
 
 .PHONY: install corpus notebooks test unit nbval clean
 
