@@ -107,8 +107,8 @@ def utterance_table(script: Script, session_id: str) -> list[Utterance]:
             for u in range(len(script.utt_start))]
 
 
-def generate_session(seed: int, s: int, profile: Profile, styles: dict, out: Path) -> list[tuple[str, str, str]]:
-    """Write one session; returns its injected failures as (utt_id, actor, kind, first, end frame, description)."""
+def generate_session(seed: int, s: int, profile: Profile, styles: dict, out: Path) -> tuple[int, list[tuple]]:
+    """Write one session; returns its n_frames and its injected failures (utt_id, actor, kind, first, end, description)."""
     sid = f"s{s:03d}"
     script = draw_session(rng(seed, "script", s), profile.utterances_per_session, first_speaker=s % 2)
     n_frames = n_frames_for_duration(script.duration)
@@ -147,7 +147,7 @@ def generate_session(seed: int, s: int, profile: Profile, styles: dict, out: Pat
         truth[f"backchannels_{actor}"] = bc
     write_utterances(folder / "utterances.csv", utts)
     save_npz(out / "truth" / f"{sid}.npz", n_frames=np.asarray(n_frames), **truth, **script.to_npz_dict("script_"))
-    return failures
+    return n_frames, failures
 
 
 def generate(out: str | Path, profile: str | Profile = "quick", seed: int = 0, styles: dict | None = None,
@@ -165,8 +165,9 @@ def generate(out: str | Path, profile: str | Profile = "quick", seed: int = 0, s
     (out / "truth").mkdir(parents=True, exist_ok=True)
     failures, sessions = [], []
     for s in progress(range(prof.n_sessions), desc=f"generating {prof.name} corpus", unit="session"):
-        failures += generate_session(seed, s, prof, styles, out)
-        sessions.append({"id": f"s{s:03d}", "n_frames": int(np.load(out / "truth" / f"s{s:03d}.npz")["n_frames"])})
+        n_frames, broken = generate_session(seed, s, prof, styles, out)
+        failures += broken
+        sessions.append({"id": f"s{s:03d}", "n_frames": n_frames})
     rows = io.StringIO()
     csv.writer(rows, lineterminator="\n").writerows([FAILURE_COLUMNS, *failures])
     write_text(out / "truth" / "failures.csv", rows.getvalue())

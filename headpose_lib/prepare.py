@@ -21,7 +21,7 @@ import json
 import os
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -48,9 +48,16 @@ class Prepared:
     std: np.ndarray    # (3,) degrees
     table: list[dict]  # per utterance: utt_id, session, speaker, start_frame, end_frame, kept, max_z, reason
 
+    _poses: dict = field(default_factory=dict, repr=False)  # (session, actor) -> degrees, loaded once
+
     def pose(self, session: str, actor: str, normalised: bool = True) -> np.ndarray:
-        """Rotation of a whole session (n_frames, 3), normalised or in degrees."""
-        x = np.load(self.root / f"pose_{session}_{actor}.npy")
+        """Rotation of a whole session (n_frames, 3), normalised or in degrees (read from disk once)."""
+        key = (session, actor)
+        if key not in self._poses:
+            x = np.load(self.root / f"pose_{session}_{actor}.npy")
+            x.setflags(write=False)
+            self._poses[key] = x
+        x = self._poses[key]
         return (x - self.mean) / self.std if normalised else x
 
     def reference(self, actor: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -74,13 +81,9 @@ class Prepared:
     def groups(self, normalised: bool = True) -> dict[str, list[np.ndarray]]:
         """Tracks of kept utterances by group: speaker_A, speaker_B, listener_A, listener_B."""
         out = {g: [] for g in stats.GROUPS}
-        cache: dict = {}
         for u in self.utterances():
             for role, actor in (("speaker", u.speaker), ("listener", u.listener)):
-                key = (u.session, actor)
-                if key not in cache:
-                    cache[key] = self.pose(u.session, actor, normalised)
-                out[f"{role}_{actor}"].append(cache[key][u.start_frame:u.end_frame])
+                out[f"{role}_{actor}"].append(self.track(u, role, normalised))
         return out
 
 

@@ -126,13 +126,9 @@ def load_sequences(store, prepared, utterances: Sequence[Utterance], role: str) 
     """The speaker's normalised features and the role's normalised head track of each utterance."""
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}, got {role!r}")
-    poses: dict = {}  # (session, actor) -> (n_frames, 3); Prepared.track would reload the session each time
     items = []
     for u in utterances:
-        actor = u.speaker if role == "speaker" else u.listener
-        if (u.session, actor) not in poses:
-            poses[(u.session, actor)] = prepared.pose(u.session, actor).astype(np.float32)
-        motion = np.ascontiguousarray(poses[(u.session, actor)][u.start_frame:u.end_frame])  # (T, 3)
+        motion = np.ascontiguousarray(prepared.track(u, role), dtype=np.float32)             # (T, 3)
         features = np.ascontiguousarray(store.utterance(u), dtype=np.float32)                # (T, 40)
         if len(features) != len(motion) or len(motion) != u.n_frames:
             raise HeadposeError(None, f"utterance {u.utt_id}: {len(features)} feature frames, "
