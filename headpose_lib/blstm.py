@@ -66,48 +66,19 @@ def setup_utterances(utterances, setup: str):
     return [u for u in utterances if (u.speaker if role == "speaker" else u.listener) in actors]
 
 
-def _run_key(*parts) -> str:
-    """A short hash of everything that defines a training run, naming its checkpoint folder."""
-    import hashlib
-    import json
-    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:10]
-
-
 def ensure_blstm(corpus, setup: str, window_cfg, model_cfg: BLSTMConfig, train_cfg, batch_size: int = 32,
                  progress: bool = True):
     """A trained BLSTM for a setup: loaded from its checkpoint folder, else trained there with the protocol."""
-    from dataclasses import asdict as _asdict
-
-    from .feature_store import ensure_features
-    from .paths import checkpoints_dir
-    from .prepare import ensure_prepared
-    from .seeding import set_seed
-    from .splits import ensure_splits
-    from .training import load_checkpoint, train
+    from .trained import ensure_trained
     from .windows import WindowSet, load_sequences, masked_mse
 
-    role, _ = SETUPS[setup]
-    prepared, store, splits = ensure_prepared(corpus), ensure_features(corpus), ensure_splits(corpus)
-    key = _run_key(setup, _asdict(window_cfg), _asdict(model_cfg), {k: v for k, v in _asdict(train_cfg).items()
-                   if k not in ("device", "prune")}, batch_size, sorted(u.utt_id for u in splits.of("train")))
-    folder = checkpoints_dir(corpus) / "blstm" / f"{setup}-{key}"
-    set_seed(train_cfg.seed)  # the initial weights depend only on the configuration
-    model = BLSTM(model_cfg)
-    if (folder / "best.pt").is_file():
-        ckpt = load_checkpoint(folder / "best.pt")
-        model.load_state_dict(ckpt["state_dict"])
-        return model.eval(), ckpt
-    sets = {name: WindowSet.build(load_sequences(store, prepared, setup_utterances(splits.of(name), setup), role), window_cfg)
-            for name in ("train", "val")}
+    def make_set(prepared, store, utterances, role):
+        return WindowSet.build(load_sequences(store, prepared, utterances, role), window_cfg)
 
     def loss_fn(m, batch):
         x, y, mask = batch
         return masked_mse(m(x), y, mask)  # MSE over the valid span targets
 
-    extra = {"setup": setup, "role": role, "window": _asdict(window_cfg), "batch_size": batch_size,
-             "feature_norm": {"mean": store.norm.mean.tolist(), "std": store.norm.std.tolist()},
-             "motion_norm": {"mean_deg": prepared.mean.tolist(), "std_deg": prepared.std.tolist()}}
-    train(model, loss_fn, lambda epoch: sets["train"].batches(batch_size, True, torch.Generator().manual_seed(
-          train_cfg.seed * 100003 + epoch)), lambda: sets["val"].batches(256, False), folder, train_cfg,
-          model.model_config(), extra=extra, progress=progress)
-    return model.eval(), load_checkpoint(folder / "best.pt")
+    return ensure_trained(corpus, "blstm", setup, lambda: BLSTM(model_cfg), make_set, loss_fn,
+                          (asdict(window_cfg), asdict(model_cfg)), train_cfg, batch_size,
+                          extra={"window": asdict(window_cfg)}, progress=progress)
