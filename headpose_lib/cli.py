@@ -47,6 +47,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--z-threshold", type=float, default=15.0, help="robust z-score above which a track is an outlier")
     p.add_argument("--force", action="store_true", help="prepare again even if derived/prepared is current")
     p.set_defaults(func=_prepare)
+    from .corpus_check import add_check_parser
+    from .importers import add_import_parser
+    add_import_parser(corpus)
+    add_check_parser(corpus)
     return ap
 
 

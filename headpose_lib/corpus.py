@@ -55,7 +55,7 @@ class Session:
         return self.root / "sessions" / self.session_id
 
     def path(self, kind: str, actor: str) -> Path:
-        """Path of an actor's file: kind is 'audio', 'landmarks' or 'pose'."""
+        """Path of an actor's file: kind is 'audio', 'landmarks', 'pose' or 'valid'."""
         return self.folder / (f"audio_{actor}.wav" if kind == "audio" else f"{kind}_{actor}.npy")
 
     def has(self, kind: str, actor: str) -> bool:
@@ -106,8 +106,21 @@ class Session:
         return self._track("landmarks", actor, (N_LANDMARKS, 3))
 
     def pose(self, actor: str) -> np.ndarray:
-        """Head rotation (n_frames, 3) in degrees; NaN marks an invalid frame."""
+        """Head rotation (n_frames, 3) in degrees; valid_<actor>.npy, when present, marks the invalid frames."""
         return self._track("pose", actor, (3,))
+
+    def valid(self, actor: str) -> np.ndarray:
+        """Which frames (n_frames,) bool of the actor's track are valid: valid_<actor>.npy, all True if absent."""
+        p = self.path("valid", actor)
+        if not p.is_file():
+            return np.ones(self.n_frames, dtype=bool)
+        try:
+            x = np.load(p, allow_pickle=False)
+        except Exception as exc:  # noqa: BLE001 - any unreadable file is one kind of problem
+            raise HeadposeError(p, f"cannot read: {type(exc).__name__}: {str(exc).splitlines()[0]}") from None
+        if x.shape != (self.n_frames,) or x.dtype != bool:
+            raise HeadposeError(p, f"shape {x.shape} dtype {x.dtype}, expected ({self.n_frames},) bool")
+        return x
 
     @cached_property
     def utterances(self) -> list[Utterance]:

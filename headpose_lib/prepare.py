@@ -7,6 +7,8 @@
    rotation, delta 1 and delta 2 (`stats.py`); a track whose statistics are far outside those of the
    actor's other tracks (robust z-score above `z_threshold` on any of them) is a failed reconstruction,
    and its utterance is removed.
+   Before that, an utterance with a frame that the tracker marked invalid (valid_<actor>.npy, either
+   actor) is removed, and its tracks take no part in the statistics.
 3. Normalise each axis to zero mean and unit standard deviation over all kept tracks (one global mean and
    std per axis), and save the statistics with the prepared corpus.
 
@@ -33,7 +35,7 @@ from .paths import prepared_dir
 from .progress import progress
 from .script import ACTORS
 
-PREPARED_VERSION = 2
+PREPARED_VERSION = 3  # 3: utterances with invalid tracking frames (valid_<actor>.npy) are removed
 SAMPLE_FRAMES = 20000  # frames per actor used to choose points and the reference shape
 # Failed reconstructions are gross (robust z-scores in the tens to hundreds); natural motion reaches about 10.
 Z_THRESHOLD = 15.0
@@ -88,10 +90,13 @@ class Prepared:
 
 
 def fingerprint(corpus: Corpus) -> str:
-    """A hash of corpus.json and every utterances.csv, to tell whether a prepared corpus is current."""
+    """A hash of corpus.json, every utterances.csv and valid mask, to tell whether a prepared corpus is current."""
     h = hashlib.sha256((corpus.root / "corpus.json").read_bytes())
     for s in corpus.sessions:
         h.update((s.folder / "utterances.csv").read_bytes())
+        for actor in ACTORS:
+            if s.has("valid", actor):
+                h.update(s.path("valid", actor).read_bytes())
     return h.hexdigest()[:16]
 
 
@@ -101,6 +106,7 @@ def validate(corpus: Corpus) -> None:
         s.utterances  # noqa: B018 - parses and checks utterances.csv
         for actor in ACTORS:
             s.check_audio(actor)
+            s.valid(actor)  # checks valid_<actor>.npy when there is one
             if not (s.has("landmarks", actor) or s.has("pose", actor)):
                 raise HeadposeError(s.folder, f"actor {actor} has neither landmarks_{actor}.npy nor pose_{actor}.npy")
 
@@ -140,6 +146,16 @@ def _checked_pose(session, actor: str) -> np.ndarray:
     if np.isnan(x).any():
         raise HeadposeError(session.path("pose", actor), f"{int(np.isnan(x).any(axis=1).sum())} frames hold NaN")
     return x
+
+
+def invalid_frames(corpus: Corpus, utterances: list[Utterance]) -> list[str]:
+    """Per utterance, the count of invalid tracking frames of each actor as a reason ("" when none)."""
+    masks = {(s.session_id, a): s.valid(a) for s in corpus.sessions for a in ACTORS}  # (n_frames,) bool
+    out = []
+    for u in utterances:
+        n = {a: int((~masks[u.session, a][u.start_frame:u.end_frame]).sum()) for a in ACTORS}
+        out.append("; ".join(f"{k} invalid frames of {a}" for a, k in n.items() if k))
+    return out
 
 
 def robust_z(values: np.ndarray) -> np.ndarray:
@@ -190,10 +206,16 @@ def prepare(corpus_path=None, z_threshold: float = Z_THRESHOLD, force: bool = Fa
     points = {a: rotations[a].pop("_points", None) for a in ACTORS}
     references = {a: rotations[a].pop("_reference", None) for a in ACTORS}
     utts = corpus.utterances
-    flags, reasons, largest = find_outliers(rotations, utts, z_threshold)
+    reasons = invalid_frames(corpus, utts)  # removed first: their placeholder frames are not motion
+    ok = [i for i, why in enumerate(reasons) if not why]
+    ok_flags, ok_reasons, ok_largest = find_outliers(rotations, [utts[i] for i in ok], z_threshold)
+    flags, largest = np.array([bool(why) for why in reasons], dtype=bool), np.zeros(len(utts))
+    flags[ok], largest[ok] = ok_flags, ok_largest
+    for i, why in zip(ok, ok_reasons):
+        reasons[i] = why
     kept = [u for u, f in zip(utts, flags) if not f]
     if not kept:
-        raise HeadposeError(corpus.root, "every utterance was flagged as a failed reconstruction")
+        raise HeadposeError(corpus.root, "every utterance was flagged as a failed reconstruction or holds invalid frames")
     frames = np.concatenate([rotations[a][u.session][u.start_frame:u.end_frame] for u in kept for a in ACTORS])
     mean, std = frames.mean(0), frames.std(0)
     out.parent.mkdir(parents=True, exist_ok=True)
