@@ -122,11 +122,11 @@ def draw_z(n_samples: int, n_latent: int, seed: int) -> torch.Tensor:
 
 
 def sample_utterance(model: CVAE, features: np.ndarray, cfg: WindowConfig, n_samples: int = 1, seed: int = 0,
-                     z: torch.Tensor | None = None, hop: int | None = None) -> tuple[np.ndarray, torch.Tensor]:
+                     z: torch.Tensor | None = None, hop: int | None = None, bar=None) -> tuple[np.ndarray, torch.Tensor]:
     """Trajectories (S, T, 3) of one utterance's features (T, 40), one z per sample for all its windows."""
     z = draw_z(n_samples, model.config.n_latent, seed) if z is None else torch.as_tensor(z, dtype=torch.float32)
     model.eval()
-    out = [predict_utterance(_Decoder(model, zi), features, cfg, hop)[0] for zi in z]  # S x (T, 3)
+    out = [predict_utterance(_Decoder(model, zi), features, cfg, hop, bar=bar)[0] for zi in z]  # S x (T, 3)
     return np.stack(out), z
 
 

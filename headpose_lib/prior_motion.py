@@ -164,12 +164,17 @@ def loss(model, batch) -> torch.Tensor:
 
 
 def rollout(model, features: np.ndarray, seed: np.ndarray, n_steps: int, hop: int | None = None,
-            true_motion: np.ndarray | None = None) -> tuple[np.ndarray, dict]:
+            true_motion: np.ndarray | None = None, crossfade: bool = True, bar=None) -> tuple[np.ndarray, dict]:
     """Predict a whole utterance (T, 3) from its features (T, 40), feeding the output back as prior motion.
 
     Each window commits `hop` frames (default n_steps // 2); the last window is aligned to the end and
     commits the rest. The prior of every window is the last P committed frames, the seed first. With
     true_motion (T, 3) the prior comes from the truth instead (teacher forcing, for comparison).
+
+    A new window never continues the previous one exactly, so committing its frames as they are leaves a
+    step at every seam, which dominates the delta statistics. With crossfade (our addition; the paper does
+    not say how windows join) the frames the previous window also predicted are blended linearly from its
+    prediction to the new one's over the overlap, and the blended frames are what is committed and fed back.
     """
     n_prior, T = len(seed), len(features)
     hop = n_steps // 2 if hop is None else hop
@@ -179,6 +184,7 @@ def rollout(model, features: np.ndarray, seed: np.ndarray, n_steps: int, hop: in
     history = np.asarray(seed, np.float32)  # (P + committed, 3): the seed, then the committed frames
     source = None if true_motion is None else np.concatenate([history, np.asarray(true_motion, np.float32)])
     info = {"starts": [], "priors": []}
+    last = None  # (start, output) of the previous window
     model.eval()
     with torch.no_grad():
         while len(history) - n_prior < T:
@@ -189,7 +195,15 @@ def rollout(model, features: np.ndarray, seed: np.ndarray, n_steps: int, hop: in
             x = gather_windows(np.asarray(features, np.float32), np.array([start]), cfg)  # (1, n, 40)
             out = model(torch.from_numpy(x), torch.from_numpy(prior)[None])[0].numpy()  # (n, 3)
             stop = T if start + n_steps >= T else done + hop
-            history = np.concatenate([history, out[done - start:stop - start]])
+            new = out[done - start:stop - start].copy()  # (stop - done, 3) the frames this window commits
+            if crossfade and last is not None:
+                overlap = min(len(new), last[0] + n_steps - done)  # frames the previous window predicted too
+                w = (np.arange(1, overlap + 1) / (overlap + 1))[:, None]  # (overlap, 1) rising to the new window
+                new[:overlap] = (1 - w) * last[1][done - last[0]:done - last[0] + overlap] + w * new[:overlap]
+            last = (start, out)
+            history = np.concatenate([history, new.astype(np.float32)])
+            if bar is not None:
+                bar.update(len(new))
             info["starts"].append(start)
             info["priors"].append(prior)
     return history[n_prior:], info
@@ -211,3 +225,29 @@ def ensure_prior_motion(corpus, setup: str, window_cfg: WindowConfig, model_cfg:
     return ensure_trained(corpus, "prior_motion", setup, lambda: PriorMotionBLSTM(model_cfg), make_set, loss,
                           (asdict(window_cfg), asdict(model_cfg)), train_cfg, batch_size,
                           extra={"window": asdict(window_cfg)}, progress=progress)
+
+
+def error_after_seed(preds: Sequence[np.ndarray], trues: Sequence[np.ndarray], horizons_s: Sequence[float],
+                     fps: float) -> np.ndarray:
+    """MSE (len(horizons), 3) over the first h seconds of every utterance (all of it for h = inf), pooled."""
+    out = np.zeros((len(horizons_s), 3))
+    for i, h in enumerate(horizons_s):
+        n = None if np.isinf(h) else int(round(h * fps))
+        sq = np.concatenate([(p[:n] - t[:n]) ** 2 for p, t in zip(preds, trues)])  # (frames, 3)
+        out[i] = sq.mean(0)
+    return out
+
+
+def error_curve(preds: Sequence[np.ndarray], trues: Sequence[np.ndarray], bin_s: float, max_s: float,
+                fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bin centres (B,) in seconds after the seed, MSE per bin (B,) over axes and utterances, utterances per bin (B,)."""
+    edges = np.arange(0.0, max_s + 1e-9, bin_s)
+    sums, counts, utts = np.zeros(len(edges) - 1), np.zeros(len(edges) - 1), np.zeros(len(edges) - 1, int)
+    for p, t in zip(preds, trues):
+        b = np.digitize(np.arange(len(t)) / fps, edges) - 1  # (T,) bin of each frame
+        ok = b < len(sums)
+        sums += np.bincount(b[ok], ((p - t) ** 2).mean(1)[ok], len(sums))
+        counts += np.bincount(b[ok], minlength=len(sums))
+        utts += np.bincount(np.unique(b[ok]), minlength=len(sums))
+    with np.errstate(invalid="ignore"):
+        return (edges[:-1] + edges[1:]) / 2, sums / counts, utts

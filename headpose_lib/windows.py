@@ -223,8 +223,11 @@ def reconstruct(span_pred, window_starts: np.ndarray, n_frames: int,
 
 
 def predict_utterance(model, features: np.ndarray, cfg: WindowConfig, hop: int | None = None,
-                      device="cpu", batch_size: int = 256) -> tuple[np.ndarray, dict]:
-    """Slide windows over one utterance's features (T, 40) and return the mean trajectory (T, 3) and the rest."""
+                      device="cpu", batch_size: int = 256, bar=None) -> tuple[np.ndarray, dict]:
+    """Slide windows over one utterance's features (T, 40) and return the mean trajectory (T, 3) and the rest.
+
+    bar, a progress bar, advances by about T frames in all, batch by batch.
+    """
     starts = window_starts(len(features), cfg, hop)
     x = torch.from_numpy(gather_windows(np.asarray(features, np.float32), starts, cfg))  # (W, n, 40)
     was_training = getattr(model, "training", False)
@@ -232,7 +235,12 @@ def predict_utterance(model, features: np.ndarray, cfg: WindowConfig, hop: int |
         model.eval()  # no dropout at prediction time
     try:
         with torch.no_grad():
-            out = torch.cat([model(x[i:i + batch_size].to(device)).cpu() for i in range(0, len(x), batch_size)])
+            parts = []
+            for i in range(0, len(x), batch_size):
+                parts.append(model(x[i:i + batch_size].to(device)).cpu())
+                if bar is not None:  # frames done so far, in proportion to the windows done
+                    bar.update(len(features) * min(i + batch_size, len(x)) // len(x) - len(features) * i // len(x))
+            out = torch.cat(parts)
     finally:
         if was_training:
             model.train()
