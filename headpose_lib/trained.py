@@ -77,7 +77,50 @@ def ensure_trained(corpus, family: str, setup: str, make_model: Callable[[], nn.
               seed * 100003 + epoch)), lambda: sets["val"].batches(256, False), folder, train_cfg,
               model.model_config(), extra=info, progress=progress)
     ckpt = restore(model, folder / "best.pt")
+    ckpt["path"] = str(folder / "best.pt")  # where it lives, for the caller (not stored in the file)
     return model.eval(), ckpt
+
+
+def train_family(corpus, family: str, setup: str, *, n_steps: int = 64, span_k: int = 9, hop: int = 8,
+                 n_hidden: int = 32, n_layers: int = 2, max_epochs: int | None = None, patience: int = 5,
+                 seed: int = 0, batch_size: int = 32, progress: bool = True) -> tuple[Path, dict]:
+    """Train (or load) one model of a family with the protocol; the path of its best.pt and the checkpoint."""
+    from .training import TrainConfig
+    from .windows import WindowConfig
+    tcfg = TrainConfig(patience=patience, max_epochs=max_epochs, seed=seed)
+    try:
+        if family == "blstm":
+            from .blstm import BLSTMConfig, ensure_blstm
+            w = WindowConfig(n_steps=n_steps, span_k=span_k, hop=hop)
+            _, ckpt = ensure_blstm(corpus, setup, w, BLSTMConfig(n_hidden=n_hidden, n_layers=n_layers, span_k=span_k),
+                                   tcfg, batch_size, progress)
+        elif family == "prior_motion":
+            from .prior_motion import PriorMotionConfig, ensure_prior_motion
+            w = WindowConfig(n_steps=n_steps, span_k=1, hop=hop)
+            _, ckpt = ensure_prior_motion(corpus, setup, w, PriorMotionConfig(n_hidden=n_hidden, n_layers=n_layers),
+                                          tcfg, batch_size, progress)
+        elif family == "cvae":
+            from .cvae import CVAEConfig, ensure_cvae
+            w = WindowConfig(n_steps=n_steps, span_k=span_k, hop=hop)
+            m = CVAEConfig(n_hidden=n_hidden, n_layers=n_layers, n_encoder_hidden=n_hidden, span_k=span_k)
+            _, ckpt = ensure_cvae(corpus, setup, w, m, tcfg, batch_size, progress=progress)
+        else:
+            raise HeadposeError(None, f"unknown model family {family!r}: choose from {sorted(FAMILIES)}")
+    except ValueError as e:  # a window or model size outside the paper's ranges
+        raise HeadposeError(None, str(e)) from None
+    return Path(ckpt["path"]), ckpt
+
+
+def list_checkpoints(corpus) -> list[dict]:
+    """Every trained model (best.pt) of a corpus: family, setup, role, epochs, validation loss and path."""
+    from .paths import checkpoints_dir
+    rows = []
+    for path in sorted(checkpoints_dir(corpus).glob("*/*/best.pt")):
+        ckpt = load_checkpoint(path)
+        extra = ckpt.get("extra") or {}
+        rows.append({"family": path.parent.parent.name, "setup": extra.get("setup", "?"), "role": extra.get("role", "?"),
+                     "epochs": len(ckpt["history"]), "val_loss": ckpt["val_loss"], "path": path})
+    return rows
 
 
 def load_model(path) -> tuple[nn.Module, dict]:
