@@ -155,6 +155,22 @@ def prepared_alternatives(corpus: Corpus, prepared, utt: Utterance, role: str, k
     return (rec - prepared.mean) / prepared.std
 
 
+def alternatives_by_utterance(corpus: Corpus, prepared, utterances: list[Utterance], role: str,
+                              k: int) -> dict[str, np.ndarray]:
+    """utt_id -> K true alternatives (k, n_frames, 3), normalised, drawing each session and actor once."""
+    from .rotation import euler_to_matrix, matrix_to_euler
+    out, by_track = {}, {}
+    for u in utterances:
+        by_track.setdefault((u.session, u.speaker if role == "speaker" else u.listener), []).append(u)
+    for (session, actor), utts in by_track.items():
+        alt = alternatives(corpus, session, k, actor)  # (k, n_frames, 3) degrees, template frame
+        rec = matrix_to_euler(euler_to_matrix(alt) @ _frame_offset(prepared, actor).T)  # as preparation sees it
+        rec = (rec - prepared.mean) / prepared.std
+        for u in utts:
+            out[u.utt_id] = rec[:, u.start_frame:u.end_frame]
+    return out
+
+
 def best_mse(corpus: Corpus, prepared, utterances: list[Utterance], role: str, k: int = 16) -> np.ndarray:
     """The best achievable MSE per axis (normalised units): the recorded track against E[track | speech].
 
