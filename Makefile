@@ -30,8 +30,9 @@ notebooks: corpus
 	mkdir -p build/notebooks
 	@set -e; for nb in $(NOTEBOOKS); do \
 		echo "== $$nb"; \
-		$(VENV)/bin/papermill -k python3 --cwd notebooks "$$nb" "build/notebooks/$$(basename $$nb)"; \
+		HEADPOSE_SAVE_MEDIA=1 $(VENV)/bin/papermill -k python3 --cwd notebooks "$$nb" "build/notebooks/$$(basename $$nb)"; \
 	done
+	@echo "trained models (for headpose predict):"; $(VENV)/bin/headpose models
 
 unit: install
 	$(PY) -m pytest tests -q

@@ -1,8 +1,8 @@
 """Trained models, made once per configuration and reused: the checkpoint cache the notebooks and the CLI share.
 
 A training run is named by a short hash of everything that defines it: the model family and setup, the
-window and model configurations, the protocol (`training.TrainConfig`, less the device), the batch size and
-the ids of the training utterances. Its checkpoints live in `derived/checkpoints/<family>/<setup>-<hash>/`,
+window and model configurations, the protocol (`training.TrainConfig`, less the device), the batch size, the
+ids of the training utterances and the motion and feature normalisations (which change with the data). Its checkpoints live in `derived/checkpoints/<family>/<setup>-<hash>/`,
 with `best.pt` the selected model. Asking again for the same run loads `best.pt`; an interrupted run resumes
 from its last epoch (`training.train`). Every checkpoint carries what prediction needs without the corpus:
 the role, the window configuration and the feature and motion normalisation (`extra`).
@@ -16,6 +16,7 @@ from dataclasses import asdict, is_dataclass
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -61,7 +62,9 @@ def ensure_trained(corpus, family: str, setup: str, make_model: Callable[[], nn.
         raise HeadposeError(None, f"unknown setup {setup!r}: choose from {sorted(SETUPS)}")
     role, _ = SETUPS[setup]
     prepared, store, splits = ensure_prepared(corpus), ensure_features(corpus), ensure_splits(corpus)
-    key = run_key(setup, *key_parts, protocol_key(train_cfg), batch_size, sorted(u.utt_id for u in splits.of("train")))
+    data = [np.round(np.concatenate([prepared.mean, prepared.std, store.norm.mean, store.norm.std]), 5).tolist()]
+    key = run_key(setup, *key_parts, protocol_key(train_cfg), batch_size, sorted(u.utt_id for u in splits.of("train")),
+                  data)  # the normalisations stand for the data: new poses or audio under the same ids retrain
     folder = checkpoints_dir(corpus) / family / f"{setup}-{key}"
     set_seed(train_cfg.seed)  # the initial weights depend only on the configuration
     model = make_model()
