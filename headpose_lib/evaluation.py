@@ -38,7 +38,7 @@ TABLE_SETUPS = {  # which trained setup predicts each group, as in the paper's T
 # metric -> which way is better: "low", "high", or "one" (a ratio to the truth, best at 1)
 METRICS = {"MSE": "low", "MSE / floor": "low", "FD pose": "low", "FD d1": "low", "FD d2": "low", "H speed": "low",
            "H accel": "low", "speed deg/s": "truth", "stats |log|": "low", "best CCC": "high", "least DTW": "low",
-           "spread / true": "one", "coupling": "high", "mismatched": "low"}
+           "spread / true": "one", "coupling": "high", "mismatched": "context"}  # context: read beside coupling
 
 Predictor = Callable[[Utterance, np.ndarray, np.ndarray], np.ndarray]
 
@@ -297,7 +297,7 @@ def score(preds: dict[str, list[np.ndarray]], test: TestSet, floor: float | None
 def format_summary(rows: dict[str, dict], title: str = "") -> str:
     """A text table: rows the models and baselines, columns the metrics, with which way is better."""
     cols = [m for m in METRICS if any(m in r for r in rows.values())]
-    arrow = {"low": "(lower)", "high": "(higher)", "one": "(near 1)", "truth": "(as true)"}
+    arrow = {"low": "(lower)", "high": "(higher)", "one": "(near 1)", "truth": "(as true)", "context": "(vs coupling)"}
     lines = [title] if title else []
     lines.append(f"{'':<18}" + "".join(f"{c:>13}" for c in cols))
     lines.append(f"{'':<18}" + "".join(f"{arrow[METRICS[c]]:>13}" for c in cols))
@@ -311,7 +311,7 @@ def winners(rows: dict[str, dict], exclude=("true alternative",)) -> dict[str, s
     out = {}
     for m, way in METRICS.items():
         cand = {k: r[m] for k, r in rows.items() if k not in exclude and m in r and np.isfinite(r[m])}
-        if not cand:
+        if not cand or way == "context":
             continue
         if way == "truth":
             ref = next((r[m] for k, r in rows.items() if k in exclude and m in r), None)
