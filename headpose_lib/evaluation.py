@@ -36,9 +36,9 @@ TABLE_SETUPS = {  # which trained setup predicts each group, as in the paper's T
     "CVAE": {"speaker_A": "speaker_AB", "speaker_B": "speaker_AB", "listener_A": "listener_AB", "listener_B": "listener_AB"},
 }
 # metric -> which way is better: "low", "high", or "one" (a ratio to the truth, best at 1)
-METRICS = {"MSE": "low", "MSE / floor": "low", "FD pose": "low", "FD d1": "low", "FD d2": "low", "H speed": "low",
+METRICS = {"MSE": "low", "MSE / floor": "low", "MSE deg2": "low", "FD pose": "low", "FD d1": "low", "FD d2": "low", "H speed": "low",
            "H accel": "low", "speed deg/s": "truth", "stats |log|": "low", "best CCC": "high", "least DTW": "low",
-           "spread / true": "one", "coupling": "high", "mismatched": "context"}  # context: read beside coupling
+           "spread / true": "one", "inputs / true": "one", "coupling": "high", "mismatched": "context"}  # context: read beside coupling
 
 Predictor = Callable[[Utterance, np.ndarray, np.ndarray], np.ndarray]
 
@@ -266,6 +266,7 @@ def score(preds: dict[str, list[np.ndarray]], test: TestSet, floor: float | None
     true = [t for g in gs for t in test.true[g]]
     row = {"MSE": float(np.mean(np.concatenate([(p - t) ** 2 for p, t in zip(first, true)])))}
     row["MSE / floor"] = row["MSE"] / floor if floor else np.nan
+    row["MSE deg2"] = float(np.mean(np.concatenate([(p - t) ** 2 for p, t in zip(first, true)]).mean(0) * test.std_deg ** 2))
     fd = metrics.frechet_suite(first, true, FPS)
     row.update({"FD pose": fd["pose"], "FD d1": fd["delta1"], "FD d2": fd["delta2"]})
     h = metrics.motion_hellinger(first, true, FPS)
@@ -283,6 +284,8 @@ def score(preds: dict[str, list[np.ndarray]], test: TestSet, floor: float | None
         spreads = [(metrics.pairwise_distance(p) if len(p) > 1 else 0.0) / metrics.pairwise_distance(a[1:])
                    for g in gs for p, a in zip(preds[g], test.alternatives[g])]
         row["spread / true"] = float(np.mean(spreads))
+    # does the motion change with the input? the spread across utterances, against that of the recordings
+    row["inputs / true"] = metrics.spread_across_inputs(first) / metrics.spread_across_inputs(true)
     listeners = [g for g in gs if g.startswith("listener")]
     if listeners:
         ev = {g: [coupling.prosodic_events(test.features[u.utt_id]) for u in test.utts[g]] for g in listeners}
@@ -299,10 +302,10 @@ def format_summary(rows: dict[str, dict], title: str = "") -> str:
     cols = [m for m in METRICS if any(m in r for r in rows.values())]
     arrow = {"low": "(lower)", "high": "(higher)", "one": "(near 1)", "truth": "(as true)", "context": "(vs coupling)"}
     lines = [title] if title else []
-    lines.append(f"{'':<18}" + "".join(f"{c:>13}" for c in cols))
-    lines.append(f"{'':<18}" + "".join(f"{arrow[METRICS[c]]:>13}" for c in cols))
+    lines.append(f"{'':<18}" + "".join(f"{c:>14}" for c in cols))
+    lines.append(f"{'':<18}" + "".join(f"{arrow[METRICS[c]]:>14}" for c in cols))
     for name, r in rows.items():
-        lines.append(f"{name:<18}" + "".join(f"{r[c]:13.3f}" if c in r and not np.isnan(r[c]) else f"{'-':>13}" for c in cols))
+        lines.append(f"{name:<18}" + "".join(f"{r[c]:14.3f}" if c in r and not np.isnan(r[c]) else f"{'-':>14}" for c in cols))
     return "\n".join(lines)
 
 

@@ -90,6 +90,15 @@ def test_prior_motion_starts_from_rest_or_from_the_given_motion(ckpts, speech, t
     assert rest.shape == moved.shape and not np.allclose(rest[:10], moved[:10])
 
 
+def test_flac_at_another_rate_gives_the_same_frames(ckpts, speech, tmp_path, capsys):
+    x, sr = sf.read(speech)
+    flac = tmp_path / "speech.flac"
+    sf.write(flac, x[:, 0], sr)
+    rc, _ = run([str(flac), "--model", str(ckpts["blstm"]), "--role", "speaker", "--out", str(tmp_path / "f.npz"),
+                 "--quiet", "--channel", "0"], capsys)
+    assert rc == 0 and read_motion(tmp_path / "f.npz").shape == (n_frames_for(3 * 16000), 3)
+
+
 def test_channel_picks_one_side(ckpts, speech, tmp_path, capsys):
     base = [str(speech), "--model", str(ckpts["blstm"]), "--role", "speaker", "--quiet", "--out"]
     assert run([*base, str(tmp_path / "l.csv"), "--channel", "0"], capsys)[0] == 0
