@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from .errors import HeadposeError
+from .script import FPS
 
 
 def _generate(args) -> None:
@@ -36,7 +37,7 @@ def _predict(args) -> None:
     t0 = time.perf_counter()
     written, rot = predict_file(args.speech, args.model, args.role, args.out, args.samples, args.seed,
                                 _channel(args.channel), args.prior, progress=not args.quiet)
-    print(f"wrote {rot.shape[1]} frames ({rot.shape[1] / (60000 / 1001):.1f} s at 59.94 fps) of the {args.role}'s "
+    print(f"wrote {rot.shape[1]} frames ({rot.shape[1] / FPS:.1f} s at 59.94 fps) of the {args.role}'s "
           f"head, {rot.shape[0]} sample(s), to {', '.join(map(str, written))} in {time.perf_counter() - t0:.2f} s")
 
 

@@ -12,9 +12,7 @@ import numpy as np
 
 from .corpus import FORMAT, N_LANDMARKS, UTTERANCE_COLUMNS, VERSION
 from .paths import corpus_dir
-from .script import ACTORS, FPS, SAMPLE_RATE
-
-FRAME_TIME = 1001 / 60000  # seconds per motion frame
+from .script import ACTORS, FPS, FRAME_TIME, SAMPLE_RATE
 
 
 @dataclass(frozen=True)

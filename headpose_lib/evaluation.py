@@ -17,6 +17,7 @@ prediction, against the others) and the floor of the MSE (the recorded track aga
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import dataclass
 from typing import Callable
 
@@ -24,6 +25,7 @@ import numpy as np
 import torch
 
 from . import coupling, metrics, stats
+from .blstm import setup_utterances
 from .corpus import Utterance
 from .script import FPS
 from .windows import WindowConfig, predict_utterance
@@ -90,6 +92,11 @@ def group_of(u: Utterance, role: str) -> str:
     return f"{role}_{u.speaker if role == 'speaker' else u.listener}"
 
 
+def utterance_seed(seed: int, u: Utterance) -> int:
+    """A seed of its own for each utterance, reproducible from the run's seed and the utterance id."""
+    return seed * 1000003 + zlib.crc32(u.utt_id.encode())
+
+
 def fit_length(x: np.ndarray, n: int) -> np.ndarray:
     """x (T, ...) cut or tiled along time to n frames (for driving a model with another utterance's audio)."""
     return np.resize(x, (n, *x.shape[1:])) if len(x) != n else x
@@ -101,8 +108,7 @@ def model_predictor(family: str, models: dict, prepared, n_samples: int = 1, see
     """group -> predictor of one model family, in the setups of the paper's tables."""
     from . import cvae, prior_motion
     w = models["window"]
-    removed = prior_motion.blocked_frames(prepared, [v for v in prepared.utterances(kept=False)
-                                                     if v.utt_id not in {k.utt_id for k in prepared.utterances()}])
+    removed = prior_motion.removed_frames(prepared)
 
     def for_group(group: str) -> Predictor:
         model, role = models[family][TABLE_SETUPS[family][group]], group.split("_")[0]
@@ -111,11 +117,9 @@ def model_predictor(family: str, models: dict, prepared, n_samples: int = 1, see
             if family == "BLSTM":
                 return predict_utterance(model, features, w)[0][None]  # (1, T, 3)
             if family == "prior motion":
-                s = prior_motion.seed_motion(prepared, u, role, model.config.n_prior, removed)
-                s = prior_motion.rest_seed(prepared, model.config.n_prior) if s is None else s
+                s = prior_motion.start_motion(prepared, u, role, model.config.n_prior, removed)
                 return prior_motion.rollout(model, features, s, w.n_steps)[0][None]  # (1, T, 3)
-            z_seed = seed * 1000003 + int.from_bytes(u.utt_id.encode()[-4:], "little")  # per utterance, reproducible
-            return cvae.sample_utterance(model, features, w, n_samples, z_seed)[0]  # (S, T, 3)
+            return cvae.sample_utterance(model, features, w, n_samples, utterance_seed(seed, u))[0]  # (S, T, 3)
         return predict
     return for_group
 
@@ -124,7 +128,7 @@ def mean_pose_predictor(prepared, train: list[Utterance]) -> Callable[[str], Pre
     """group -> the mean of the group's training tracks, at every frame."""
     def for_group(group):
         role = group.split("_")[0]
-        mean = np.concatenate([prepared.track(v, role) for v in train if group_of(v, role) == group]).mean(0)  # (3,)
+        mean = np.concatenate([prepared.track(v, role) for v in setup_utterances(train, group)]).mean(0)  # (3,)
         return lambda u, features, speaker_track: np.broadcast_to(mean, (1, len(features), 3)).copy()
     return for_group
 
@@ -133,10 +137,10 @@ def random_clip_predictor(prepared, train: list[Utterance], seed: int = 0) -> Ca
     """group -> a random stretch of a random training track of the group (tiled if the track is shorter)."""
     def for_group(group):
         role = group.split("_")[0]
-        tracks = [prepared.track(v, role) for v in train if group_of(v, role) == group]
+        tracks = [prepared.track(v, role) for v in setup_utterances(train, group)]
 
         def predict(u, features, speaker_track):
-            r = np.random.default_rng([seed, int.from_bytes(u.utt_id.encode()[-4:], "little")])
+            r = np.random.default_rng(utterance_seed(seed, u))
             t = tracks[r.integers(len(tracks))]
             start = r.integers(max(len(t) - len(features), 0) + 1)
             return fit_length(t[start:], len(features))[None]  # (1, T, 3)
@@ -163,8 +167,8 @@ def nearest_neighbour_predictor(prepared, store, train: list[Utterance], win: in
     def for_group(group):
         role = group.split("_")[0]
         descs, motions = [], []
-        for v in train:
-            if group_of(v, role) != group or v.n_frames < win:
+        for v in setup_utterances(train, group):
+            if v.n_frames < win:
                 continue
             starts = starts_of(v.n_frames)
             descs.append(_descriptors(store.utterance(v), starts, win))
@@ -208,7 +212,7 @@ class TestSet:
 def build_test_set(corpus, prepared, store, test: list[Utterance], k: int) -> TestSet:
     """The test split's tracks, features and (on a synthetic corpus) K true alternatives per utterance and role."""
     from . import truth
-    utts = {g: [u for u in test if group_of(u, g.split("_")[0]) == g] for g in GROUPS}
+    utts = {g: setup_utterances(test, g) for g in GROUPS}
     alts = None
     if corpus.synthetic:
         alts = {}
@@ -247,15 +251,11 @@ def ceiling_predictions(test: TestSet, groups) -> dict[str, list[np.ndarray]]:
 
 
 def mse_floor(test: TestSet, groups) -> float | None:
-    """The best achievable MSE over the groups: the recorded track against the mean of the K alternatives.
-
-    That mean estimates E[track | speech] from K draws, which overstates the floor by (1 + 1/K); divided out.
-    """
+    """The best achievable MSE over the groups (`truth.floor_mse`, mean of the axes); None without the truth."""
     if test.alternatives is None:
         return None
-    sq = [((t - a.mean(0)) ** 2) for g in groups for t, a in zip(test.true[g], test.alternatives[g])]
-    k = len(test.alternatives[groups[0]][0])
-    return float(np.mean(np.concatenate(sq))) * k / (k + 1)
+    from .truth import floor_mse
+    return float(floor_mse([t for g in groups for t in test.true[g]], [a for g in groups for a in test.alternatives[g]]).mean())
 
 
 def score(preds: dict[str, list[np.ndarray]], test: TestSet, floor: float | None, corpus_table: dict,

@@ -28,9 +28,10 @@ from pathlib import Path
 import numpy as np
 
 from .errors import HeadposeError, atomic_path, save_npz
+from .features import FPS_DEN, FPS_NUM
+from .script import FRAME_TIME
 
-FPS_FRACTION = (60000, 1001)
-FRAME_TIME = 1001 / 60000  # seconds per frame
+FPS_FRACTION = (FPS_NUM, FPS_DEN)
 SUFFIXES = (".csv", ".npz", ".bvh")
 CSV_COLUMNS = ("frame", "time_s", "x_deg", "y_deg", "z_deg")
 BVH_HEAD_OFFSET = 10.0  # neck to head joint, arbitrary units (centimetres for most players)

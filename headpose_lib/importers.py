@@ -54,10 +54,10 @@ from pathlib import Path
 import numpy as np
 
 from .errors import HeadposeError, save_npy, write_text
+from .features import n_frames_for
 from .rotation import euler_to_matrix, matrix_to_euler
-from .script import ACTORS, FPS, SAMPLE_RATE, n_samples_for_frames
+from .script import ACTORS, FPS, FRAME_TIME, SAMPLE_RATE
 
-FRAME_TIME = 1001 / 60000  # seconds per motion frame
 MIN_UTTERANCE_FRAMES = math.ceil(FPS)  # 60 frames: the shortest utterance of at least 1 s
 MIN_CONFIDENCE = 0.8
 MAX_GAP_FRAMES = 2.0
@@ -304,14 +304,6 @@ def _channel(channel, actor: str):
     return channel.get(actor, "mean") if isinstance(channel, dict) else channel
 
 
-def _audio_frames(n_samples: int) -> int:
-    """The most motion frames that n_samples of 16 kHz audio cover."""
-    n = int(n_samples * 60000 // (1001 * SAMPLE_RATE))
-    while n > 0 and n_samples_for_frames(n) > n_samples:
-        n -= 1
-    return n
-
-
 def _new_folder(parent: Path, prefix: str) -> Path:
     """A fresh temporary folder in `parent` with the usual permissions."""
     tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
@@ -357,7 +349,7 @@ def import_session(out_dir: str | os.PathLike, session_id: str, pose: dict, audi
     meta = _existing_meta(out, session_id, overwrite)
     tracks = {a: read_pose(pose[a], pose_format, min_confidence) for a in ACTORS}
     sound = {a: load_audio(audio[a], channel=_channel(audio_channel, a)) for a in ACTORS}  # (n_samples,) 16 kHz
-    n_frames = min([pose_frames(tracks[a]) for a in ACTORS] + [_audio_frames(len(sound[a])) for a in ACTORS])
+    n_frames = min([pose_frames(tracks[a]) for a in ACTORS] + [n_frames_for(len(sound[a])) for a in ACTORS])
     if n_frames < MIN_UTTERANCE_FRAMES:
         raise HeadposeError(None, f"session {session_id} would be {n_frames} frames long: the pose and audio files "
                                   "must overlap for at least 1 s")

@@ -21,14 +21,13 @@ import numpy as np
 import torch
 
 from .errors import HeadposeError
+from .trained import FAMILIES
 from .windows import WindowConfig
-
-FAMILY_OF_CLASS = {"BLSTM": "blstm", "PriorMotionBLSTM": "prior_motion", "CVAE": "cvae"}
 
 
 def family(ckpt: dict) -> str:
     """blstm, prior_motion or cvae, from the checkpoint's model class."""
-    return FAMILY_OF_CLASS[ckpt["model_class"].rsplit(".", 1)[-1]]
+    return next(f for f, (module, cls, _) in FAMILIES.items() if ckpt["model_class"] == f"{module}.{cls}")
 
 
 def _needs(ckpt: dict, path) -> dict:
@@ -77,7 +76,7 @@ def predict_features(model, ckpt: dict, features: np.ndarray, n_samples: int = 1
     elif kind == "prior_motion":
         P = model.config.n_prior
         if prior_deg is None:
-            seed_n = np.tile(((0.0 - mean) / std).astype(np.float32), (P, 1))  # a head at rest, (P, 3)
+            seed_n = prior_motion.rest_seed(mean, std, P)  # a head at rest, (P, 3)
         else:
             seed_n = ((np.asarray(prior_deg, np.float64)[-P:] - mean) / std).astype(np.float32)  # (<= P, 3)
             seed_n = np.concatenate([np.repeat(seed_n[:1], P - len(seed_n), 0), seed_n])  # edge-padded to (P, 3)

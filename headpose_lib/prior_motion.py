@@ -85,6 +85,18 @@ def blocked_frames(prepared, utterances: Sequence[Utterance]) -> dict[tuple[str,
     return out
 
 
+def removed_frames(prepared) -> dict[tuple[str, str], np.ndarray]:
+    """Frames of the utterances that preparation removed (failed reconstructions, invalid tracking), both heads."""
+    kept = {u.utt_id for u in prepared.utterances()}
+    return blocked_frames(prepared, [u for u in prepared.utterances(kept=False) if u.utt_id not in kept])
+
+
+def held_out_frames(prepared, split, name: str) -> dict[tuple[str, str], np.ndarray]:
+    """Frames a set of split `name` must not see: every utterance outside that split, removed ones included."""
+    inside = {u.utt_id for u in split.of(name)}
+    return blocked_frames(prepared, [u for u in prepared.utterances(kept=False) if u.utt_id not in inside])
+
+
 def prior_frames(track: np.ndarray, start: int, n_prior: int) -> np.ndarray:
     """Frames start - n_prior ... start - 1 of a session track (T, 3), edge-padded before frame 0."""
     idx = np.clip(np.arange(start - n_prior, start), 0, len(track) - 1)
@@ -102,9 +114,15 @@ def seed_motion(prepared, utt: Utterance, role: str, n_prior: int = N_PRIOR,
     return prior_frames(prepared.pose(utt.session, actor), utt.start_frame, n_prior)
 
 
-def rest_seed(prepared, n_prior: int = N_PRIOR) -> np.ndarray:
-    """A head at rest (0 degrees on every axis) for n_prior frames, in normalised units (n_prior, 3)."""
-    return np.tile(((0.0 - prepared.mean) / prepared.std).astype(np.float32), (n_prior, 1))
+def rest_seed(mean_deg, std_deg, n_prior: int = N_PRIOR) -> np.ndarray:
+    """A head at rest (0 degrees on every axis) for n_prior frames, normalised by mean and std (n_prior, 3)."""
+    return np.tile(((0.0 - np.asarray(mean_deg)) / np.asarray(std_deg)).astype(np.float32), (n_prior, 1))
+
+
+def start_motion(prepared, utt: Utterance, role: str, n_prior: int = N_PRIOR, blocked: dict | None = None) -> np.ndarray:
+    """The seed of an utterance's rollout: the motion before it, or a head at rest where that is blocked."""
+    seed = seed_motion(prepared, utt, role, n_prior, blocked)
+    return rest_seed(prepared.mean, prepared.std, n_prior) if seed is None else seed
 
 
 @dataclass
@@ -181,6 +199,7 @@ def rollout(model, features: np.ndarray, seed: np.ndarray, n_steps: int, hop: in
     if not 1 <= hop <= n_steps:
         raise ValueError(f"hop must lie in 1..{n_steps}, got {hop}")
     cfg = WindowConfig(n_steps=n_steps, span_k=1)
+    features = np.asarray(features, np.float32)  # (T, 40)
     history = np.asarray(seed, np.float32)  # (P + committed, 3): the seed, then the committed frames
     source = None if true_motion is None else np.concatenate([history, np.asarray(true_motion, np.float32)])
     info = {"starts": [], "priors": []}
@@ -192,7 +211,7 @@ def rollout(model, features: np.ndarray, seed: np.ndarray, n_steps: int, hop: in
             start = min(done, max(T - n_steps, 0))  # the last window is aligned to the end
             past = history if source is None else source
             prior = past[start:start + n_prior]  # (P, 3): the frames just before the window
-            x = gather_windows(np.asarray(features, np.float32), np.array([start]), cfg)  # (1, n, 40)
+            x = gather_windows(features, np.array([start]), cfg)  # (1, n, 40)
             out = model(torch.from_numpy(x), torch.from_numpy(prior)[None])[0].numpy()  # (n, 3)
             stop = T if start + n_steps >= T else done + hop
             new = out[done - start:stop - start].copy()  # (stop - done, 3) the frames this window commits
@@ -218,9 +237,8 @@ def ensure_prior_motion(corpus, setup: str, window_cfg: WindowConfig, model_cfg:
 
     def make_set(prepared, store, utterances, role):
         name = split[utterances[0].utt_id]  # which split this set is: every other one is held out of it
-        held_out = [u for u in prepared.utterances(kept=False) if u.utt_id not in {v.utt_id for v in split.of(name)}]
         return PriorWindowSet.build(prepared, store, utterances, role, window_cfg, model_cfg.n_prior,
-                                    blocked_frames(prepared, held_out))
+                                    held_out_frames(prepared, split, name))
 
     return ensure_trained(corpus, "prior_motion", setup, lambda: PriorMotionBLSTM(model_cfg), make_set, loss,
                           (asdict(window_cfg), asdict(model_cfg)), train_cfg, batch_size,
@@ -239,15 +257,14 @@ def error_after_seed(preds: Sequence[np.ndarray], trues: Sequence[np.ndarray], h
 
 
 def error_curve(preds: Sequence[np.ndarray], trues: Sequence[np.ndarray], bin_s: float, max_s: float,
-                fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Bin centres (B,) in seconds after the seed, MSE per bin (B,) over axes and utterances, utterances per bin (B,)."""
+                fps: float) -> tuple[np.ndarray, np.ndarray]:
+    """Bin centres (B,) in seconds after the seed and the MSE per bin (B,) over axes and utterances."""
     edges = np.arange(0.0, max_s + 1e-9, bin_s)
-    sums, counts, utts = np.zeros(len(edges) - 1), np.zeros(len(edges) - 1), np.zeros(len(edges) - 1, int)
+    sums, counts = np.zeros(len(edges) - 1), np.zeros(len(edges) - 1)
     for p, t in zip(preds, trues):
         b = np.digitize(np.arange(len(t)) / fps, edges) - 1  # (T,) bin of each frame
         ok = b < len(sums)
         sums += np.bincount(b[ok], ((p - t) ** 2).mean(1)[ok], len(sums))
         counts += np.bincount(b[ok], minlength=len(sums))
-        utts += np.bincount(np.unique(b[ok]), minlength=len(sums))
     with np.errstate(invalid="ignore"):
-        return (edges[:-1] + edges[1:]) / 2, sums / counts, utts
+        return (edges[:-1] + edges[1:]) / 2, sums / counts

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 FPS = 60000 / 1001  # the motion's exact frame rate, 59.94 fps
+FRAME_TIME = 1001 / 60000  # seconds per motion frame
 SAMPLE_RATE = 16000
 ACTORS = ("A", "B")
 

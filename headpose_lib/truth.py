@@ -146,15 +146,6 @@ def _frame_offset(prepared, actor: str) -> np.ndarray:
     return procrustes.kabsch(ref[points], face.template(actor)[points])[0]
 
 
-def prepared_alternatives(corpus: Corpus, prepared, utt: Utterance, role: str, k: int) -> np.ndarray:
-    """K true alternatives (k, n_frames, 3) of an utterance's track in the prepared corpus's normalised units."""
-    from .rotation import euler_to_matrix, matrix_to_euler
-    actor = utt.speaker if role == "speaker" else utt.listener
-    alt = utterance_alternatives(corpus, utt, role, k)  # (k, T, 3) degrees, template frame
-    rec = matrix_to_euler(euler_to_matrix(alt) @ _frame_offset(prepared, actor).T)  # as preparation sees it
-    return (rec - prepared.mean) / prepared.std
-
-
 def alternatives_by_utterance(corpus: Corpus, prepared, utterances: list[Utterance], role: str,
                               k: int) -> dict[str, np.ndarray]:
     """utt_id -> K true alternatives (k, n_frames, 3), normalised, drawing each session and actor once."""
@@ -171,15 +162,23 @@ def alternatives_by_utterance(corpus: Corpus, prepared, utterances: list[Utteran
     return out
 
 
-def best_mse(corpus: Corpus, prepared, utterances: list[Utterance], role: str, k: int = 16) -> np.ndarray:
-    """The best achievable MSE per axis (normalised units): the recorded track against E[track | speech].
+def prepared_alternatives(corpus: Corpus, prepared, utt: Utterance, role: str, k: int) -> np.ndarray:
+    """K true alternatives (k, n_frames, 3) of an utterance's track in the prepared corpus's normalised units."""
+    return alternatives_by_utterance(corpus, prepared, [utt], role, k)[utt.utt_id]
 
-    E[track | speech] is estimated by the mean of k alternatives; the recorded track is an independent draw,
-    so the raw error overstates the floor by (1 + 1/k), which is divided out.
+
+def floor_mse(tracks, alternatives) -> np.ndarray:
+    """The best achievable MSE per axis (3,): recorded tracks (T, 3) against the mean of their K alternatives.
+
+    E[track | speech] is estimated by the mean of K alternatives; the recorded track is an independent draw,
+    so the raw error overstates the floor by (1 + 1/K), which is divided out.
     """
-    err, n = np.zeros(3), 0
-    for u in utterances:
-        mean = prepared_alternatives(corpus, prepared, u, role, k).mean(0)  # (T, 3)
-        err += ((prepared.track(u, role) - mean) ** 2).sum(0)
-        n += u.n_frames
-    return err / n * k / (k + 1)
+    err = sum(((t - a.mean(0)) ** 2).sum(0) for t, a in zip(tracks, alternatives))  # (3,)
+    k = len(alternatives[0])
+    return err / sum(len(t) for t in tracks) * k / (k + 1)
+
+
+def best_mse(corpus: Corpus, prepared, utterances: list[Utterance], role: str, k: int = 16) -> np.ndarray:
+    """The best achievable MSE per axis (normalised units): the recorded track against E[track | speech]."""
+    alts = alternatives_by_utterance(corpus, prepared, utterances, role, k)
+    return floor_mse([prepared.track(u, role) for u in utterances], [alts[u.utt_id] for u in utterances])

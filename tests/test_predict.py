@@ -62,8 +62,11 @@ def test_blstm_csv_has_a_row_per_frame_at_59_94_fps(ckpts, speech, tmp_path, cap
     rows = list(csv.DictReader(out.open()))
     assert len(rows) == n_frames_for(3 * 16000) and list(rows[0]) == ["frame", "time_s", "x_deg", "y_deg", "z_deg"]
     assert float(rows[60]["time_s"]) == pytest.approx(60 * 1001 / 60000, abs=1e-6)
-    rot = read_motion(out)
-    assert np.isfinite(rot).all() and abs(rot[:, 1].mean() + 2.0) < 20  # degrees around the motion mean
+    from headpose_lib.predict import predict_features, speech_features
+    from headpose_lib.trained import load_model
+    model, ckpt = load_model(ckpts["blstm"])
+    expected = predict_features(model, ckpt, speech_features(speech, ckpt["extra"]["feature_norm"]))[0]  # degrees
+    np.testing.assert_allclose(read_motion(out), expected, atol=2e-6)  # the file holds the model's output in degrees
 
 
 def test_cvae_samples_are_reproducible_from_the_seed(ckpts, speech, tmp_path, capsys):
