@@ -11,7 +11,7 @@ export HEADPOSE_CORPUS
 # keep the two cores for the work itself: no oversubscription by BLAS or torch threads
 export OMP_NUM_THREADS ?= 2
 
-.PHONY: install corpus notebooks test unit nbval clean
+.PHONY: install corpus lab notebooks test unit nbval clean
 
 install: $(STAMP)
 
@@ -25,6 +25,10 @@ corpus: install
 	@if [ -f "$(HEADPOSE_CORPUS)/corpus.json" ]; then echo "corpus: $(HEADPOSE_CORPUS) exists"; \
 	else $(VENV)/bin/headpose corpus generate --profile $(PROFILE) --seed $(SEED) --out "$(HEADPOSE_CORPUS)"; fi
 	$(VENV)/bin/headpose corpus prepare "$(HEADPOSE_CORPUS)"
+
+# work through the notebooks by hand: JupyterLab on notebooks/, with .venv's python3 kernel (the one nbval uses)
+lab: install
+	$(VENV)/bin/jupyter lab --ServerApp.root_dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root)
 
 notebooks: corpus
 	mkdir -p build/notebooks

@@ -17,10 +17,12 @@ import time
 
 import torch
 
-from headpose_lib import evaluation as ev, splits, stats
-from headpose_lib.corpus import load_corpus
-from headpose_lib.feature_store import ensure_features
-from headpose_lib.prepare import ensure_prepared
+from headpose_lib.corpus import splits, stats
+from headpose_lib.corpus.load import load_corpus
+from headpose_lib.corpus.prepare import ensure_prepared
+from headpose_lib.evaluation import scoring as ev
+from headpose_lib.features.store import ensure_features
+from headpose_lib.synthetic.generator import ensure_corpus
 
 
 def main(argv=None) -> None:
@@ -32,6 +34,7 @@ def main(argv=None) -> None:
     p.add_argument("--alternatives", type=int, default=8, help="generator alternatives per utterance")
     args = p.parse_args(argv)
     torch.set_num_threads(2)
+    ensure_corpus(args.corpus)  # the default synthetic corpus is generated if missing
     corpus, prepared = load_corpus(args.corpus), ensure_prepared(args.corpus)
     store, split = ensure_features(args.corpus), splits.ensure_splits(args.corpus)
     models = ev.ensure_models(args.corpus, ev.Sizes(), progress=False)

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import scipy.signal
 
-from headpose_lib import features as F
+from headpose_lib.features import filterbank as F
 
 
 def parse_args(argv=None) -> argparse.Namespace:

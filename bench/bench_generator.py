@@ -7,8 +7,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from headpose_lib.generator import generate
-from headpose_lib.prepare import prepare
+from headpose_lib.corpus.prepare import prepare
+from headpose_lib.synthetic.generator import generate
 
 
 def main() -> None:

@@ -20,10 +20,11 @@ import time
 import torch
 from torch import nn
 
-from headpose_lib.feature_store import ensure_features
-from headpose_lib.prepare import ensure_prepared
-from headpose_lib.splits import ensure_splits
-from headpose_lib.windows import WindowConfig, WindowSet, load_sequences, masked_mse
+from headpose_lib.corpus.prepare import ensure_prepared
+from headpose_lib.corpus.splits import ensure_splits
+from headpose_lib.features.store import ensure_features
+from headpose_lib.models.windows import WindowConfig, WindowSet, load_sequences, masked_mse
+from headpose_lib.synthetic.generator import ensure_corpus
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -96,6 +97,7 @@ def main(argv=None) -> None:
     cfg = WindowConfig(n_steps=args.n_steps, span_k=args.span_k)
 
     t0 = time.perf_counter()
+    ensure_corpus(args.corpus)  # the default synthetic corpus is generated if missing
     store, prepared = ensure_features(args.corpus), ensure_prepared(args.corpus)
     train = ensure_splits(args.corpus).of("train")
     t1 = time.perf_counter()

@@ -10,7 +10,7 @@ import torch
 from torch import nn
 from torch.nn.utils.rnn import pack_padded_sequence, pad_packed_sequence
 
-from headpose_lib.lstm import ScratchLSTM, copy_from_torch
+from headpose_lib.models.lstm import ScratchLSTM, copy_from_torch
 
 
 def parse_args(argv=None) -> argparse.Namespace:

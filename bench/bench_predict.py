@@ -22,9 +22,9 @@ import numpy as np
 import soundfile as sf
 import torch
 
-from headpose_lib import blstm, cvae, prior_motion
-from headpose_lib.checkpoint import save_checkpoint
-from headpose_lib.predict import predict_file
+from headpose_lib.app.predict import predict_file
+from headpose_lib.models import blstm, cvae, prior_motion
+from headpose_lib.training.checkpoint import save_checkpoint
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -40,8 +40,8 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def speech_file(corpus, seconds: float, folder: Path) -> Path:
     """A WAV of `seconds` of speech at 44.1 kHz: a corpus channel if there is one, else modulated noise."""
-    from headpose_lib.corpus import load_corpus
-    from headpose_lib.features import resample
+    from headpose_lib.corpus.audio import resample
+    from headpose_lib.corpus.load import load_corpus
     try:
         session = load_corpus(corpus).sessions[0]
         x = session.audio("A")[: int(seconds * 16000)]
@@ -56,7 +56,7 @@ def speech_file(corpus, seconds: float, folder: Path) -> Path:
 
 def checkpoints(corpus, folder: Path) -> dict[str, tuple[Path, str]]:
     """(checkpoint, where it came from) per family: the corpus's own, else a fresh default-size model."""
-    from headpose_lib.trained import list_checkpoints
+    from headpose_lib.training.cache import list_checkpoints
     try:
         found = {r["family"]: r["path"] for r in list_checkpoints(corpus) if r["role"] == "speaker"}
     except Exception:

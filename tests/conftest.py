@@ -4,7 +4,7 @@ import shutil
 
 import pytest
 
-from headpose_lib.generator import PROFILES, Profile, generate
+from headpose_lib.synthetic.generator import PROFILES, Profile, generate
 
 
 @pytest.fixture(scope="session")

@@ -1,0 +1,1 @@
+"""The application: the `headpose` command, prediction for any recording, and motion export."""

@@ -1,0 +1,153 @@
+"""The `headpose` command: make, import, check and prepare corpora; train models; predict head motion from speech."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from headpose_lib.core.conventions import FPS
+from headpose_lib.core.errors import HeadposeError
+
+
+def _generate(args) -> None:
+    """headpose corpus generate"""
+    from headpose_lib.synthetic.generator import PROFILES, generate
+    if args.profile not in PROFILES:
+        raise HeadposeError(None, f"unknown profile {args.profile!r}: choose from {sorted(PROFILES)}")
+    t0 = time.perf_counter()
+    out = generate(args.out, args.profile, args.seed, overwrite=args.overwrite)
+    print(f"wrote the {args.profile} corpus (seed {args.seed}) to {out} in {time.perf_counter() - t0:.1f} s")
+
+
+def _prepare(args) -> None:
+    """headpose corpus prepare"""
+    from headpose_lib.corpus.prepare import prepare
+    t0 = time.perf_counter()
+    p = prepare(args.dir, z_threshold=args.z_threshold, force=args.force)
+    n_out = sum(r["kept"] == "0" for r in p.table)
+    print(f"prepared {len(p.table)} utterances ({n_out} removed as failed reconstructions) into {p.root} "
+          f"in {time.perf_counter() - t0:.1f} s")
+
+
+def _predict(args) -> None:
+    """headpose predict"""
+    from headpose_lib.app.predict import predict_file
+    t0 = time.perf_counter()
+    written, rot = predict_file(args.speech, args.model, args.role, args.out, args.samples, args.seed,
+                                _channel(args.channel), args.prior, progress=not args.quiet)
+    print(f"wrote {rot.shape[1]} frames ({rot.shape[1] / FPS:.1f} s at 59.94 fps) of the {args.role}'s "
+          f"head, {rot.shape[0]} sample(s), to {', '.join(map(str, written))} in {time.perf_counter() - t0:.2f} s")
+
+
+def _channel(text: str):
+    """--channel: 'mean' or a 0-based channel number."""
+    if text == "mean":
+        return text
+    if not text.isdigit():
+        raise HeadposeError(None, f"--channel must be 'mean' or a channel number (0 is the first), got {text!r}")
+    return int(text)
+
+
+def _train(args) -> None:
+    """headpose train"""
+    from headpose_lib.core.paths import corpus_dir
+    from headpose_lib.synthetic.generator import ensure_corpus
+    from headpose_lib.training.cache import train_family
+    corpus = ensure_corpus(corpus_dir(args.corpus))  # the default synthetic corpus is generated if missing
+    t0 = time.perf_counter()
+    path, ckpt = train_family(corpus, args.family, args.setup, n_steps=args.n_steps, span_k=args.span_k,
+                              hop=args.hop, n_hidden=args.hidden, n_layers=args.layers, max_epochs=args.max_epochs,
+                              patience=args.patience, seed=args.seed, batch_size=args.batch_size)
+    h = ckpt["history"]
+    print(f"{args.family} {args.setup}: {len(h)} epochs, best validation loss {min(r['val_loss'] for r in h):.4g}; "
+          f"checkpoint {path} ({time.perf_counter() - t0:.0f} s)")
+
+
+def _models(args) -> None:
+    """headpose models"""
+    from headpose_lib.core.paths import corpus_dir
+    from headpose_lib.training.cache import list_checkpoints
+    rows = list_checkpoints(corpus_dir(args.corpus))
+    if not rows:
+        print(f"no trained models under {corpus_dir(args.corpus)}: run `make notebooks` or `headpose train`")
+    for r in rows:
+        print(f"{r['family']:<13} {r['setup']:<12} {r['role']:<9} epochs {r['epochs']:>3}  val {r['val_loss']:.4g}  {r['path']}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser for all subcommands."""
+    ap = argparse.ArgumentParser(prog="headpose", description="Predicting head pose in dyadic conversation.")
+    ap.add_argument("--debug", action="store_true", help="show tracebacks instead of one-line errors")
+    sub = ap.add_subparsers(dest="command", required=True)
+    corpus = sub.add_parser("corpus", help="make, prepare and check corpora").add_subparsers(dest="action", required=True)
+    g = corpus.add_parser("generate", help="generate the synthetic two-actor dyadic corpus")
+    g.add_argument("--profile", default="quick", help="quick (CI size, about 30 minutes of speech) or paper (3600 utterances)")
+    g.add_argument("--seed", type=int, default=0, help="every random choice flows from this seed")
+    g.add_argument("--out", type=Path, required=True, help="corpus folder to write")
+    g.add_argument("--overwrite", action="store_true", help="replace a corpus already in --out")
+    g.set_defaults(func=_generate)
+    p = corpus.add_parser("prepare", help="recover rigid rotation, remove failed reconstructions, normalise")
+    p.add_argument("dir", type=Path, help="corpus folder")
+    p.add_argument("--z-threshold", type=float, default=15.0, help="robust z-score above which a track is an outlier")
+    p.add_argument("--force", action="store_true", help="prepare again even if derived/prepared is current")
+    p.set_defaults(func=_prepare)
+    from headpose_lib.corpus.check import add_check_parser
+    from headpose_lib.corpus.importers import add_import_parser
+    add_import_parser(corpus)
+    add_check_parser(corpus)
+
+    pr = sub.add_parser("predict", help="head rotation at 59.94 fps from a speech recording")
+    pr.add_argument("speech", type=Path, help="speech recording (WAV, FLAC or anything libsndfile reads; any rate)")
+    pr.add_argument("--model", type=Path, required=True, help="checkpoint (best.pt) from `headpose train` or the notebooks")
+    pr.add_argument("--role", choices=("speaker", "listener"), required=True,
+                    help="the head of the person speaking, or of a listener responding to the speech")
+    pr.add_argument("--out", type=Path, required=True, help="output file: .csv, .npz or .bvh (chosen by the ending)")
+    pr.add_argument("--samples", type=int, default=1, help="number of CVAE samples (CVAE checkpoints only)")
+    pr.add_argument("--seed", type=int, default=0, help="seeds the CVAE's draws of z: the same seed, the same output")
+    pr.add_argument("--channel", default="mean", help="'mean' of all channels, or a channel number (0 is the first)")
+    pr.add_argument("--prior", type=Path, help="earlier motion (.csv or .npz in degrees) to start the prior-motion "
+                                                "model from; without it, it starts from rest")
+    pr.add_argument("--quiet", action="store_true", help="no progress bar")
+    pr.set_defaults(func=_predict)
+
+    tr = sub.add_parser("train", help="train a model on the corpus of HEADPOSE_CORPUS with the paper's protocol")
+    tr.add_argument("family", choices=("blstm", "prior_motion", "cvae"), help="which model (sections 4.1, 4.2, 4.3)")
+    tr.add_argument("setup", help="speaker_A, speaker_B, listener_A, listener_B, speaker_AB or listener_AB")
+    tr.add_argument("--corpus", type=Path, help="corpus folder (default: HEADPOSE_CORPUS, else data/synthetic)")
+    tr.add_argument("--n-steps", type=int, default=64, help="window length n, 29..129 (paper: 129)")
+    tr.add_argument("--span-k", type=int, default=9, help="frames predicted per step, BLSTM and CVAE (paper: 9)")
+    tr.add_argument("--hop", type=int, default=8, help="stride between training windows")
+    tr.add_argument("--hidden", type=int, default=32, help="LSTM units per direction and layer")
+    tr.add_argument("--layers", type=int, default=2, help="stacked BLSTM layers")
+    tr.add_argument("--max-epochs", type=int, default=None, help="cap on epochs (default: run the protocol to its end)")
+    tr.add_argument("--patience", type=int, default=5, help="epochs without improvement before the lr drops")
+    tr.add_argument("--batch-size", type=int, default=32, help="windows per batch")
+    tr.add_argument("--seed", type=int, default=0, help="seeds the initial weights and the shuffling")
+    tr.set_defaults(func=_train)
+
+    mo = sub.add_parser("models", help="list the trained checkpoints of a corpus")
+    mo.add_argument("--corpus", type=Path, help="corpus folder (default: HEADPOSE_CORPUS, else data/synthetic)")
+    mo.set_defaults(func=_models)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point: run a subcommand; bad input gives a one-line message and exit status 2."""
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except HeadposeError as exc:
+        if args.debug:
+            raise
+        print(f"headpose: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("headpose: interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

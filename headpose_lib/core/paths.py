@@ -1,0 +1,42 @@
+"""The one path setting: where the corpus lives and where its derived artefacts go."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[2]  # headpose_lib/core/paths.py -> the repository
+DEFAULT_CORPUS = REPO_ROOT / "data" / "synthetic"
+ENV_VAR = "HEADPOSE_CORPUS"
+
+
+def corpus_dir(path: str | os.PathLike | None = None) -> Path:
+    """The corpus folder: `path`, else $HEADPOSE_CORPUS, else data/synthetic (relative paths from the repo root)."""
+    raw = path if path is not None else os.environ.get(ENV_VAR) or DEFAULT_CORPUS
+    p = Path(raw).expanduser()
+    return (p if p.is_absolute() else REPO_ROOT / p).resolve()
+
+
+def derived_dir(corpus: str | os.PathLike | None = None) -> Path:
+    """Folder for everything computed from a corpus (prepared motion, features, checkpoints)."""
+    return corpus_dir(corpus) / "derived"
+
+
+def prepared_dir(corpus: str | os.PathLike | None = None) -> Path:
+    """Folder of the prepared (rigid, cleaned, normalised) corpus."""
+    return derived_dir(corpus) / "prepared"
+
+
+def features_dir(corpus: str | os.PathLike | None = None) -> Path:
+    """Folder of the cached audio features."""
+    return derived_dir(corpus) / "features"
+
+
+def checkpoints_dir(corpus: str | os.PathLike | None = None) -> Path:
+    """Folder of trained model checkpoints."""
+    return derived_dir(corpus) / "checkpoints"
+
+
+def build_dir() -> Path:
+    """Folder for executed notebooks, figures and videos."""
+    return REPO_ROOT / "build"

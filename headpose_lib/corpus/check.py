@@ -1,0 +1,218 @@
+"""`headpose corpus check`: list every problem of a corpus folder (data/README.md) instead of stopping at the first."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from headpose_lib.core.conventions import ACTORS, FPS, FRAME_TIME, SAMPLE_RATE
+from headpose_lib.core.paths import corpus_dir
+from headpose_lib.corpus.load import FORMAT, N_LANDMARKS, UTTERANCE_COLUMNS, VERSION
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One problem: the file, where in it (a line, frame or time; "" for the whole file) and what is wrong."""
+
+    path: str
+    where: str
+    message: str
+
+    def __str__(self) -> str:
+        return f"{self.path}: {self.where}: {self.message}" if self.where else f"{self.path}: {self.message}"
+
+
+def check_corpus(path=None) -> list[Problem]:
+    """Every problem of the corpus at `path` (default: the HEADPOSE_CORPUS setting); empty when it is sound."""
+    root = corpus_dir(path)
+    problems: list[Problem] = []
+
+    def add(p, message: str, where: str = "") -> None:
+        problems.append(Problem(str(p), where, message))
+
+    meta_path = root / "corpus.json"
+    if not meta_path.is_file():
+        add(meta_path, "file is missing (is this a corpus folder?)")
+        return problems
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        add(meta_path, f"not valid JSON ({exc})")
+        return problems
+    if not isinstance(meta, dict):
+        add(meta_path, f"holds a JSON {type(meta).__name__}, expected an object")
+        return problems
+    if meta.get("format") != FORMAT or meta.get("version") != VERSION:
+        add(meta_path, f"format {meta.get('format')!r} version {meta.get('version')!r}, expected {FORMAT!r} version {VERSION}")
+    if list(meta.get("fps") or []) != [60000, 1001]:
+        add(meta_path, f"fps {meta.get('fps')}, expected [60000, 1001]")
+    if meta.get("sample_rate") != SAMPLE_RATE:
+        add(meta_path, f"sample_rate {meta.get('sample_rate')}, expected {SAMPLE_RATE}")
+    if meta.get("synthetic") and not (root / "truth").is_dir():
+        add(meta_path, "synthetic is true but the corpus has no truth/ folder")
+    sessions = meta.get("sessions")
+    if not isinstance(sessions, list) or not sessions:
+        add(meta_path, "no sessions listed")
+        return problems
+    seen_sessions, seen_utts = set(), {}
+    for i, entry in enumerate(sessions):
+        sid = entry.get("id") if isinstance(entry, dict) else None
+        n = entry.get("n_frames") if isinstance(entry, dict) else None
+        if not isinstance(sid, str) or not sid or "/" in sid:
+            add(meta_path, f"session id {sid!r} is not a folder name", f"sessions[{i}]")
+            continue
+        if sid in seen_sessions:
+            add(meta_path, f"session {sid} is listed twice", f"sessions[{i}]")
+            continue
+        seen_sessions.add(sid)
+        if isinstance(n, bool) or not isinstance(n, int) or n <= 0:
+            add(meta_path, f"session {sid}: n_frames {n!r} is not a positive integer", f"sessions[{i}]")
+            continue
+        folder = root / "sessions" / sid
+        if not folder.is_dir():
+            add(folder, "session folder is missing")
+            continue
+        problems += check_session(folder, n, seen_utts)
+    return problems
+
+
+def check_session(folder: Path, n_frames: int, seen_utts: dict | None = None) -> list[Problem]:
+    """Every problem of one session folder of n_frames frames (seen_utts: utt_id -> file, across sessions)."""
+    problems: list[Problem] = []
+    for actor in ACTORS:
+        problems += _check_audio(folder / f"audio_{actor}.wav", n_frames)
+        present = [k for k in ("landmarks", "pose") if (folder / f"{k}_{actor}.npy").is_file()]
+        if not present:
+            problems.append(Problem(str(folder), "", f"actor {actor} has neither landmarks_{actor}.npy nor pose_{actor}.npy"))
+        for kind in present:
+            shape = (N_LANDMARKS, 3) if kind == "landmarks" else (3,)
+            problems += _check_track(folder / f"{kind}_{actor}.npy", n_frames, shape)
+        if (folder / f"valid_{actor}.npy").is_file():
+            problems += _check_valid(folder / f"valid_{actor}.npy", n_frames)
+    problems += _check_utterances(folder / "utterances.csv", n_frames, {} if seen_utts is None else seen_utts)
+    return problems
+
+
+def _check_audio(p: Path, n_frames: int) -> list[Problem]:
+    """A missing, unreadable or too short audio file."""
+    import soundfile as sf
+    if not p.is_file():
+        return [Problem(str(p), "", "file is missing")]
+    try:
+        info = sf.info(str(p))
+    except Exception as exc:  # noqa: BLE001 - soundfile raises several types for unreadable files
+        detail = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+        return [Problem(str(p), "", f"unreadable audio ({detail})")]
+    seconds, need = info.frames / info.samplerate, n_frames * FRAME_TIME
+    if seconds < need - FRAME_TIME:  # up to one frame short is allowed, as the loader does
+        return [Problem(str(p), f"{seconds:.2f} s", f"audio ends before the session's {n_frames} frames ({need:.2f} s)")]
+    return []
+
+
+def _load(p: Path) -> tuple[np.ndarray | None, list[Problem]]:
+    """An .npy array, or the problem of reading it."""
+    try:
+        return np.load(p, allow_pickle=False), []
+    except Exception as exc:  # noqa: BLE001 - any unreadable file is one kind of problem
+        detail = str(exc).splitlines()[0] if str(exc) else ""
+        return None, [Problem(str(p), "", f"cannot read: {type(exc).__name__}: {detail}")]
+
+
+def _check_track(p: Path, n_frames: int, shape: tuple) -> list[Problem]:
+    """Wrong shape, wrong length, NaN or infinite values of an (n_frames, *shape) track."""
+    x, problems = _load(p)
+    if x is None:
+        return problems
+    if not np.issubdtype(x.dtype, np.number):
+        return [Problem(str(p), "", f"dtype {x.dtype}, expected float32 numbers")]
+    if x.ndim != 1 + len(shape) or x.shape[1:] != shape:
+        return [Problem(str(p), "", f"shape {x.shape}, expected {(n_frames, *shape)}")]
+    if len(x) != n_frames:
+        problems.append(Problem(str(p), "", f"track has {len(x)} frames, the session has {n_frames}"))
+    for what, bad in (("NaN", np.isnan(x)), ("infinite", np.isinf(x))):
+        frames = np.flatnonzero(bad.reshape(len(x), -1).any(axis=1))
+        if len(frames):
+            problems.append(Problem(str(p), f"frame {frames[0]}", f"{len(frames)} frames hold {what} values"))
+    return problems
+
+
+def _check_valid(p: Path, n_frames: int) -> list[Problem]:
+    """A valid mask that is not (n_frames,) bool."""
+    x, problems = _load(p)
+    if x is None:
+        return problems
+    if x.shape != (n_frames,) or x.dtype != bool:
+        return [Problem(str(p), "", f"valid mask has shape {x.shape} dtype {x.dtype}, expected ({n_frames},) bool")]
+    return []
+
+
+def _check_utterances(p: Path, n_frames: int, seen: dict) -> list[Problem]:
+    """Every bad row of an utterances.csv, by line number."""
+    if not p.is_file():
+        return [Problem(str(p), "", "file is missing")]
+    problems: list[Problem] = []
+
+    def add(line: int, message: str) -> None:
+        problems.append(Problem(str(p), f"line {line}", message))
+
+    with p.open(newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows or tuple(rows[0]) != UTTERANCE_COLUMNS:
+        return [Problem(str(p), "line 1", f"columns {rows[0] if rows else []}, expected {list(UTTERANCE_COLUMNS)}")]
+    n_rows = 0
+    for line, row in enumerate(rows[1:], start=2):
+        if not row:
+            continue
+        n_rows += 1
+        if len(row) != len(UTTERANCE_COLUMNS):
+            add(line, f"{len(row)} fields, expected {len(UTTERANCE_COLUMNS)}")
+            continue
+        utt_id, speaker, start, end = row
+        if not utt_id:
+            add(line, "utt_id is empty")
+        elif utt_id in seen:
+            add(line, f"utt_id {utt_id!r} already used in {seen[utt_id]}")
+        else:
+            seen[utt_id] = f"{p} line {line}"
+        if speaker not in ACTORS:
+            add(line, f"unknown speaker {speaker!r}: must be A or B")
+        try:
+            start, end = int(start), int(end)
+        except ValueError:
+            add(line, f"frames {start!r} and {end!r} must be integers")
+            continue
+        if start >= end:
+            add(line, f"start_frame {start} is not before end_frame {end}")
+            continue
+        if start < 0 or end > n_frames:
+            add(line, f"frames {start}..{end} outside the session's 0..{n_frames}")
+        if (end - start) < math.ceil(FPS):  # (end - start) * 1001 / 60000 s < 1 s
+            add(line, f"utterance lasts {(end - start) * FRAME_TIME:.2f} s, under 1 s")
+    if n_rows == 0:
+        problems.append(Problem(str(p), "", "no utterances"))
+    return problems
+
+
+def _run_check(args) -> None:
+    """headpose corpus check"""
+    problems = check_corpus(args.dir)
+    for problem in problems:
+        print(problem)
+    if problems:
+        raise SystemExit(1)
+    print("no problems")
+
+
+def add_check_parser(corpus_subparsers) -> None:
+    """Register `headpose corpus check DIR` on the `headpose corpus` subparsers."""
+    p = corpus_subparsers.add_parser(
+        "check", help="list every problem of a corpus folder (exit status 1 if there are any)",
+        description="Check a corpus folder against data/README.md and print one line per problem "
+                    "(file: where: what); exit status 1 if there are problems, 0 and 'no problems' otherwise.")
+    p.add_argument("dir", type=Path, help="corpus folder (relative paths are taken from the repository root)")
+    p.set_defaults(func=_run_check)

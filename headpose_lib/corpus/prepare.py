@@ -1,0 +1,265 @@
+"""Corpus preparation (paper sections 3.1-3.2): rigid rotation from landmarks, outlier removal, normalisation.
+
+1. For each actor, choose the least deformed landmarks from the data and a frontal reference shape, then
+   recover every frame's rotation by Procrustes (Kabsch) alignment (`procrustes.py`). An actor that has
+   head pose instead of landmarks is taken as it is.
+2. Per utterance and track (the speaker's head and the listener's head), compute std, max, min and mean of
+   rotation, delta 1 and delta 2 (`stats.py`); a track whose statistics are far outside those of the
+   actor's other tracks (robust z-score above `z_threshold` on any of them) is a failed reconstruction,
+   and its utterance is removed.
+   Before that, an utterance with a frame that the tracker marked invalid (valid_<actor>.npy, either
+   actor) is removed, and its tracks take no part in the statistics.
+3. Normalise each axis to zero mean and unit standard deviation over all kept tracks (one global mean and
+   std per axis), and save the statistics with the prepared corpus.
+
+Everything is written to a temporary folder that replaces derived/prepared/ only when complete.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from headpose_lib.core.atomic import save_npy, write_text
+from headpose_lib.core.conventions import ACTORS
+from headpose_lib.core.errors import HeadposeError
+from headpose_lib.core.paths import prepared_dir
+from headpose_lib.core.progress import progress
+from headpose_lib.corpus import procrustes, stats
+from headpose_lib.corpus.load import Corpus, Utterance, load_corpus
+
+PREPARED_VERSION = 3  # 3: utterances with invalid tracking frames (valid_<actor>.npy) are removed
+SAMPLE_FRAMES = 20000  # frames per actor used to choose points and the reference shape
+# Failed reconstructions are gross (robust z-scores in the tens to hundreds); natural motion reaches about 10.
+Z_THRESHOLD = 15.0
+
+
+@dataclass
+class Prepared:
+    """A prepared corpus: rotations per session and actor, kept utterances and normalisation."""
+
+    root: Path
+    mean: np.ndarray   # (3,) degrees
+    std: np.ndarray    # (3,) degrees
+    table: list[dict]  # per utterance: utt_id, session, speaker, start_frame, end_frame, kept, max_z, reason
+
+    _poses: dict = field(default_factory=dict, repr=False)  # (session, actor) -> degrees, loaded once
+
+    def pose(self, session: str, actor: str, normalised: bool = True) -> np.ndarray:
+        """Rotation of a whole session (n_frames, 3), normalised or in degrees (read from disk once)."""
+        key = (session, actor)
+        if key not in self._poses:
+            x = np.load(self.root / f"pose_{session}_{actor}.npy")
+            x.setflags(write=False)
+            self._poses[key] = x
+        x = self._poses[key]
+        return (x - self.mean) / self.std if normalised else x
+
+    def reference(self, actor: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """The actor's frontal reference shape (62, 3) and the chosen points, or None for a pose-only actor."""
+        path = self.root / f"reference_{actor}.npy"
+        if not path.is_file():
+            return None
+        points = json.loads((self.root / "prepared.json").read_text())["points"][actor]
+        return np.load(path), np.asarray(points)
+
+    def utterances(self, kept: bool = True) -> list[Utterance]:
+        """The utterances (only the kept ones by default)."""
+        return [Utterance(r["utt_id"], r["session"], r["speaker"], int(r["start_frame"]), int(r["end_frame"]))
+                for r in self.table if (r["kept"] == "1") or not kept]
+
+    def track(self, utt: Utterance, role: str, normalised: bool = True) -> np.ndarray:
+        """The speaker's or the listener's head track (n_frames, 3) of one utterance."""
+        actor = utt.speaker if role == "speaker" else utt.listener
+        return self.pose(utt.session, actor, normalised)[utt.start_frame:utt.end_frame]
+
+    def groups(self, normalised: bool = True) -> dict[str, list[np.ndarray]]:
+        """Tracks of kept utterances by group: speaker_A, speaker_B, listener_A, listener_B."""
+        out = {g: [] for g in stats.GROUPS}
+        for u in self.utterances():
+            for role, actor in (("speaker", u.speaker), ("listener", u.listener)):
+                out[f"{role}_{actor}"].append(self.track(u, role, normalised))
+        return out
+
+
+def fingerprint(corpus: Corpus) -> str:
+    """A hash of corpus.json, every utterances.csv and valid mask, to tell whether a prepared corpus is current."""
+    h = hashlib.sha256((corpus.root / "corpus.json").read_bytes())
+    for s in corpus.sessions:
+        h.update((s.folder / "utterances.csv").read_bytes())
+        for actor in ACTORS:
+            if s.has("valid", actor):
+                h.update(s.path("valid", actor).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def validate(corpus: Corpus) -> None:
+    """Stop at the first unusable file with a one-line HeadposeError naming it."""
+    for s in corpus.sessions:
+        s.utterances  # noqa: B018 - parses and checks utterances.csv
+        for actor in ACTORS:
+            s.check_audio(actor)
+            s.valid(actor)  # checks valid_<actor>.npy when there is one
+            if not (s.has("landmarks", actor) or s.has("pose", actor)):
+                raise HeadposeError(s.folder, f"actor {actor} has neither landmarks_{actor}.npy nor pose_{actor}.npy")
+
+
+def _actor_rotations(corpus: Corpus, actor: str, sessions) -> dict[str, np.ndarray]:
+    """Recovered rotation (n_frames, 3) degrees per session of one actor."""
+    with_landmarks = [s for s in sessions if s.has("landmarks", actor)]
+    out = {s.session_id: _checked_pose(s, actor) for s in sessions if not s.has("landmarks", actor)}
+    if not with_landmarks:
+        return out
+    per = max(1, SAMPLE_FRAMES // len(with_landmarks))
+    sample = []
+    for s in with_landmarks:
+        lm = _checked_landmarks(s, actor)
+        sample.append(lm[np.linspace(0, len(lm) - 1, min(per, len(lm))).astype(int)])
+    sample = np.concatenate(sample)  # (F, 62, 3)
+    points = procrustes.least_deformed_points(sample)
+    reference = procrustes.frontal_reference(sample, points)
+    for s in progress(with_landmarks, desc=f"Procrustes, actor {actor}", unit="session"):
+        out[s.session_id] = procrustes.recover_rotation(_checked_landmarks(s, actor), points, reference).astype(np.float32)
+    out["_points"] = points
+    out["_reference"] = reference
+    return out
+
+
+def _checked_landmarks(session, actor: str) -> np.ndarray:
+    """Landmarks of a session with NaN rejected."""
+    x = session.landmarks(actor)
+    if np.isnan(x).any():
+        raise HeadposeError(session.path("landmarks", actor), f"{int(np.isnan(x).any(axis=(1, 2)).sum())} frames hold NaN")
+    return x
+
+
+def _checked_pose(session, actor: str) -> np.ndarray:
+    """Pose of a session with NaN rejected."""
+    x = session.pose(actor)
+    if np.isnan(x).any():
+        raise HeadposeError(session.path("pose", actor), f"{int(np.isnan(x).any(axis=1).sum())} frames hold NaN")
+    return x
+
+
+def invalid_frames(corpus: Corpus, utterances: list[Utterance]) -> list[str]:
+    """Per utterance, the count of invalid tracking frames of each actor as a reason ("" when none)."""
+    masks = {(s.session_id, a): s.valid(a) for s in corpus.sessions for a in ACTORS}  # (n_frames,) bool
+    out = []
+    for u in utterances:
+        n = {a: int((~masks[u.session, a][u.start_frame:u.end_frame]).sum()) for a in ACTORS}
+        out.append("; ".join(f"{k} invalid frames of {a}" for a, k in n.items() if k))
+    return out
+
+
+def robust_z(values: np.ndarray) -> np.ndarray:
+    """(x - median) / (1.4826 MAD) per column; columns with zero MAD give 0."""
+    med = np.median(values, axis=0)
+    mad = 1.4826 * np.median(np.abs(values - med), axis=0)
+    return np.where(mad > 0, (values - med) / np.where(mad > 0, mad, 1.0), 0.0)
+
+
+def outlier_features(per_track: np.ndarray) -> np.ndarray:
+    """Per-track features for outlier detection from (n, kind, stat, axis) statistics."""
+    std = np.log(per_track[:, :, 0, :] + 1e-6).reshape(len(per_track), -1)     # log std of rotation, d1, d2
+    ext = np.log(np.maximum(np.abs(per_track[:, 1:, 1, :]), np.abs(per_track[:, 1:, 2, :])) + 1e-6)
+    return np.concatenate([std, ext.reshape(len(per_track), -1)], axis=1)
+
+
+def find_outliers(rotations: dict, utterances: list[Utterance], z_threshold: float):
+    """Flag utterances whose speaker or listener track has abnormal statistics: (flags, reasons, largest z)."""
+    flags = np.zeros(len(utterances), dtype=bool)
+    reasons = [""] * len(utterances)
+    largest = np.zeros(len(utterances))
+    for actor in ACTORS:
+        for role in ("speaker", "listener"):  # compare each track with the actor's other tracks in that role
+            idx = [i for i, u in enumerate(utterances) if (u.speaker == actor) == (role == "speaker")]
+            if len(idx) < 3:
+                continue
+            tracks = [rotations[actor][utterances[i].session][utterances[i].start_frame:utterances[i].end_frame] for i in idx]
+            z = robust_z(outlier_features(stats.stats_table(tracks)))  # (n, features)
+            for i, w in zip(idx, np.abs(z).max(axis=1)):
+                largest[i] = max(largest[i], w)
+                if w > z_threshold:
+                    flags[i] = True
+                    reasons[i] = (reasons[i] + "; " if reasons[i] else "") + f"{role} {actor} z={w:.1f}"
+    return flags, reasons, largest
+
+
+def prepare(corpus_path=None, z_threshold: float = Z_THRESHOLD, force: bool = False) -> Prepared:
+    """Prepare the corpus into derived/prepared/ (idempotent: a current prepared corpus is reused)."""
+    corpus = load_corpus(corpus_path)
+    out = prepared_dir(corpus.root)
+    fp = fingerprint(corpus)
+    if not force and (out / "prepared.json").is_file():
+        info = json.loads((out / "prepared.json").read_text())
+        if info.get("fingerprint") == fp and info.get("version") == PREPARED_VERSION and info.get("z_threshold") == z_threshold:
+            return load_prepared(corpus.root)
+    validate(corpus)
+    rotations = {a: _actor_rotations(corpus, a, corpus.sessions) for a in ACTORS}
+    points = {a: rotations[a].pop("_points", None) for a in ACTORS}
+    references = {a: rotations[a].pop("_reference", None) for a in ACTORS}
+    utts = corpus.utterances
+    reasons = invalid_frames(corpus, utts)  # removed first: their placeholder frames are not motion
+    ok = [i for i, why in enumerate(reasons) if not why]
+    ok_flags, ok_reasons, ok_largest = find_outliers(rotations, [utts[i] for i in ok], z_threshold)
+    flags, largest = np.array([bool(why) for why in reasons], dtype=bool), np.zeros(len(utts))
+    flags[ok], largest[ok] = ok_flags, ok_largest
+    for i, why in zip(ok, ok_reasons):
+        reasons[i] = why
+    kept = [u for u, f in zip(utts, flags) if not f]
+    if not kept:
+        raise HeadposeError(corpus.root, "every utterance was flagged as a failed reconstruction or holds invalid frames")
+    frames = np.concatenate([rotations[a][u.session][u.start_frame:u.end_frame] for u in kept for a in ACTORS])
+    mean, std = frames.mean(0), frames.std(0)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".prepared-", dir=out.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    tmp.chmod(0o777 & ~umask)  # mkdtemp makes 0700; give the folder the usual permissions
+    try:
+        for a in ACTORS:
+            for sid, x in rotations[a].items():
+                save_npy(tmp / f"pose_{sid}_{a}.npy", x.astype(np.float32))
+            if references[a] is not None:  # the frontal reference shape that zero rotation means
+                save_npy(tmp / f"reference_{a}.npy", references[a])
+        with (tmp / "utterances.csv").open("w", newline="") as f:
+            w = csv.writer(f, lineterminator="\n")
+            w.writerow(["utt_id", "session", "speaker", "start_frame", "end_frame", "kept", "max_z", "reason"])
+            for u, flag, z, why in zip(utts, flags, largest, reasons):
+                w.writerow([u.utt_id, u.session, u.speaker, u.start_frame, u.end_frame, int(not flag), f"{z:.2f}", why])
+        write_text(tmp / "norm.json", json.dumps({"mean_deg": mean.tolist(), "std_deg": std.tolist(),
+                                                  "axes": list(stats.AXES), "n_frames": int(len(frames))}, indent=1))
+        info = {"version": PREPARED_VERSION, "fingerprint": fp, "z_threshold": z_threshold,
+                "points": {a: None if p is None else p.tolist() for a, p in points.items()},
+                "n_utterances": len(utts), "n_kept": len(kept)}
+        write_text(tmp / "prepared.json", json.dumps(info, indent=1))  # last: marks the folder complete
+        if out.exists():
+            shutil.rmtree(out)
+        tmp.rename(out)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return load_prepared(corpus.root)
+
+
+def load_prepared(corpus_path=None) -> Prepared:
+    """Open derived/prepared/ of a corpus (run `prepare` first)."""
+    root = prepared_dir(corpus_path)
+    if not (root / "prepared.json").is_file():
+        raise HeadposeError(root, "not prepared yet (run `headpose corpus prepare` or prepare())")
+    norm = json.loads((root / "norm.json").read_text())
+    with (root / "utterances.csv").open(newline="") as f:
+        table = list(csv.DictReader(f))
+    return Prepared(root, np.asarray(norm["mean_deg"]), np.asarray(norm["std_deg"]), table)
+
+
+def ensure_prepared(corpus_path=None) -> Prepared:
+    """The prepared corpus, prepared first if it is not yet (the corpus itself must exist: see `headpose corpus`)."""
+    return prepare(corpus_path)

@@ -1,0 +1,79 @@
+"""Motion statistics (paper section 3.2): per-utterance statistics of rotation and its deltas, and Table 1.
+
+Delta 1 is the frame-to-frame difference x[t] - x[t-1]; delta 2 is the difference of delta 1. Both are
+per frame at 59.94 fps, in the units of the track (normalised units in the paper's tables).
+
+How we read "the median of the absolute minima and maxima": for every utterance of a group (say, speaker A)
+take the minimum and the maximum of delta d on axis a; pool the absolute values of all these minima and
+maxima (two numbers per utterance) and take their median. One number per group, delta and axis.
+"""
+
+from __future__ import annotations
+
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+
+from headpose_lib.core.conventions import AXES
+
+KINDS = ("rotation", "delta1", "delta2")
+STATS = ("std", "max", "min", "mean")
+GROUPS = ("speaker_A", "speaker_B", "listener_A", "listener_B")
+
+
+def delta(x: np.ndarray, order: int) -> np.ndarray:
+    """Delta `order` along time: x[t] - x[t-1] applied `order` times, shape (T - order, ...)."""
+    return np.diff(x, n=order, axis=0) if order else x
+
+
+def utterance_stats(track: np.ndarray) -> np.ndarray:
+    """Statistics of one track (T, 3): array (kind, stat, axis) = (3, 4, 3) over rotation, delta 1, delta 2."""
+    out = np.empty((len(KINDS), len(STATS), 3))
+    for k in range(len(KINDS)):
+        d = delta(track, k)  # (T - k, 3)
+        out[k] = [np.nanstd(d, 0), np.nanmax(d, 0), np.nanmin(d, 0), np.nanmean(d, 0)]
+    return out
+
+
+def stats_table(tracks: Iterable[np.ndarray]) -> np.ndarray:
+    """Statistics of many tracks stacked: (n_tracks, kind, stat, axis)."""
+    return np.stack([utterance_stats(t) for t in tracks])
+
+
+def median_abs_extrema(per_utt: np.ndarray, kind: int) -> np.ndarray:
+    """Median over the pooled |min| and |max| per utterance of `kind`; per_utt is (n, kind, stat, axis)."""
+    ext = np.abs(np.concatenate([per_utt[:, kind, STATS.index("max")], per_utt[:, kind, STATS.index("min")]]))
+    return np.nanmedian(ext, axis=0)  # (3,)
+
+
+def table1(groups: Mapping[str, Sequence[np.ndarray]]) -> dict:
+    """Table 1 in the layout of tables.json: {group: {"delta1": [x, y, z], "delta2": [x, y, z]}}."""
+    out = {}
+    for name, tracks in groups.items():
+        per = stats_table(tracks)
+        out[name] = {"delta1": median_abs_extrema(per, 1).round(6).tolist(),
+                     "delta2": median_abs_extrema(per, 2).round(6).tolist()}
+    return out
+
+
+def as_array(table: Mapping[str, Mapping[str, Sequence[float]]]) -> np.ndarray:
+    """A table dict as an array (group, delta, axis) = (4, 2, 3) in GROUPS order."""
+    return np.array([[table[g]["delta1"], table[g]["delta2"]] for g in GROUPS], dtype=float)
+
+
+def ratio_table(ours: Mapping, reference: Mapping) -> np.ndarray:
+    """Cell-wise ratio ours / reference, shape (4, 2, 3)."""
+    return as_array(ours) / as_array(reference)
+
+
+def format_side_by_side(ours: Mapping, paper: Mapping, title: str = "") -> str:
+    """A text table of ours, the paper and their ratio for every cell."""
+    a, b = as_array(ours), as_array(paper)
+    lines = [title] if title else []
+    lines.append(f"{'group':<11} {'delta':<6} " + "  ".join(f"{ax:>17}" for ax in AXES))
+    lines.append(f"{'':<11} {'':<6} " + "  ".join(f"{'ours  paper ratio':>17}" for _ in AXES))
+    for gi, g in enumerate(GROUPS):
+        for di, d in enumerate(("delta1", "delta2")):
+            cells = "  ".join(f"{a[gi, di, k]:5.3f} {b[gi, di, k]:5.2f} {a[gi, di, k] / b[gi, di, k]:5.2f}" for k in range(3))
+            lines.append(f"{g:<11} {d:<6} {cells}")
+    return "\n".join(lines)

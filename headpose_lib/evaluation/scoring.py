@@ -1,0 +1,354 @@
+"""Every model and baseline scored the same way on the test split, against floors and ceilings (notebook 08).
+
+A row is a predictor: predict(u, features, speaker_track) -> (S, T, 3) normalised rotation for a test
+utterance u, given the speaker's features (T, 40) and the speaker's recorded track (T, 3) (which only the
+copy-the-speaker baseline reads). Passing another utterance's features and speaker track is the
+mismatched-partner test. Models use the setups of the paper's tables (`TABLE_SETUPS`); baselines:
+
+- mean pose: the mean of the group's training tracks (the best constant);
+- random clip: a random stretch of a random training track of the same group (right dynamics, no audio);
+- nearest neighbour: for each window of the test audio, the motion of the training window whose audio is
+  nearest (features averaged over 4 sub-blocks), overlap-added with Hann weights;
+- copy the speaker (listener only): the speaker's own recorded motion.
+
+On the synthetic corpus the generator's K true alternatives give the ceiling row (alternative 0 scored as a
+prediction, against the others) and the floor of the MSE (the recorded track against their mean).
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import torch
+
+from headpose_lib.core.conventions import FPS
+from headpose_lib.corpus import stats
+from headpose_lib.corpus.load import Utterance
+from headpose_lib.evaluation import coupling, metrics
+from headpose_lib.models import blstm, cvae, prior_motion
+from headpose_lib.models.registry import setup_utterances
+from headpose_lib.models.windows import WindowConfig, predict_utterance
+from headpose_lib.training import cache
+from headpose_lib.training.protocol import TrainConfig
+
+GROUPS = stats.GROUPS
+ROLE_GROUPS = {"speaker": ("speaker_A", "speaker_B"), "listener": ("listener_A", "listener_B")}
+TABLE_SETUPS = {  # which trained setup predicts each group, as in the paper's Tables 2, 3 and 4
+    "BLSTM": {g: g for g in GROUPS},
+    "prior motion": {"speaker_A": "speaker_A", "speaker_B": "speaker_B", "listener_A": "listener_AB", "listener_B": "listener_AB"},
+    "CVAE": {"speaker_A": "speaker_AB", "speaker_B": "speaker_AB", "listener_A": "listener_AB", "listener_B": "listener_AB"},
+}
+# metric -> which way is better: "low", "high", or "one" (a ratio to the truth, best at 1)
+METRICS = {"MSE": "low", "MSE / floor": "low", "MSE deg2": "low", "FD pose": "low", "FD d1": "low", "FD d2": "low", "H speed": "low",
+           "H accel": "low", "speed deg/s": "truth", "stats |log|": "low", "best CCC": "high", "least DTW": "low",
+           "spread / true": "one", "inputs / true": "one", "coupling": "high", "mismatched": "context"}  # context: read beside coupling
+
+Predictor = Callable[[Utterance, np.ndarray, np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Sizes:
+    """The notebooks' model sizes and protocol (05, 06, 07 defaults), so their cached checkpoints are reused."""
+
+    n_steps: int = 64
+    span_k: int = 9
+    train_hop: int = 8
+    n_hidden: int = 32
+    n_layers: int = 2
+    n_motion_hidden: int = 16
+    n_prior: int = 45
+    n_latent: int = 3
+    n_encoder_hidden: int = 32
+    beta: float = 1.0
+    batch_size: int = 32
+    max_epochs: int | None = 8
+    patience: int = 2
+    seed: int = 0
+
+
+def ensure_models(corpus, sz: Sizes, progress: bool = True) -> dict[str, dict]:
+    """The trained models of each family by setup, with their window configurations."""
+    tcfg = TrainConfig(patience=sz.patience, max_epochs=sz.max_epochs, seed=sz.seed)
+    w = WindowConfig(n_steps=sz.n_steps, span_k=sz.span_k, hop=sz.train_hop)
+    w1 = WindowConfig(n_steps=sz.n_steps, span_k=1, hop=sz.train_hop)
+    bm = blstm.BLSTMConfig(n_hidden=sz.n_hidden, n_layers=sz.n_layers, span_k=sz.span_k)
+    pmc = prior_motion.PriorMotionConfig(n_hidden=sz.n_hidden, n_layers=sz.n_layers, n_motion_hidden=sz.n_motion_hidden,
+                                         n_prior=sz.n_prior)
+    cm = cvae.CVAEConfig(n_latent=sz.n_latent, n_hidden=sz.n_hidden, n_layers=sz.n_layers,
+                         n_encoder_hidden=sz.n_encoder_hidden, span_k=sz.span_k)
+    out = {"BLSTM": {}, "prior motion": {}, "CVAE": {}, "window": w}
+    for s in sorted(set(TABLE_SETUPS["BLSTM"].values())):
+        out["BLSTM"][s] = cache.ensure_blstm(corpus, s, w, bm, tcfg, sz.batch_size, progress)[0]
+    for s in sorted(set(TABLE_SETUPS["prior motion"].values())):
+        out["prior motion"][s] = cache.ensure_prior_motion(corpus, s, w1, pmc, tcfg, sz.batch_size, progress)[0]
+    for s in sorted(set(TABLE_SETUPS["CVAE"].values())):
+        out["CVAE"][s] = cache.ensure_cvae(corpus, s, w, cm, tcfg, sz.batch_size, sz.beta, progress)[0]
+    return out
+
+
+def group_of(u: Utterance, role: str) -> str:
+    """speaker_A ... listener_B: the role and the actor whose head it is."""
+    return f"{role}_{u.speaker if role == 'speaker' else u.listener}"
+
+
+def utterance_seed(seed: int, u: Utterance) -> int:
+    """A seed of its own for each utterance, reproducible from the run's seed and the utterance id."""
+    return seed * 1000003 + zlib.crc32(u.utt_id.encode())
+
+
+def fit_length(x: np.ndarray, n: int) -> np.ndarray:
+    """x (T, ...) cut or tiled along time to n frames (for driving a model with another utterance's audio)."""
+    return np.resize(x, (n, *x.shape[1:])) if len(x) != n else x
+
+
+# ---------------------------------------------------------------- predictors
+
+def model_predictor(family: str, models: dict, prepared, n_samples: int = 1, seed: int = 0) -> Callable[[str], Predictor]:
+    """group -> predictor of one model family, in the setups of the paper's tables."""
+    w = models["window"]
+    removed = prior_motion.removed_frames(prepared)
+
+    def for_group(group: str) -> Predictor:
+        model, role = models[family][TABLE_SETUPS[family][group]], group.split("_")[0]
+
+        def predict(u, features, speaker_track):
+            if family == "BLSTM":
+                return predict_utterance(model, features, w)[0][None]  # (1, T, 3)
+            if family == "prior motion":
+                s = prior_motion.start_motion(prepared, u, role, model.config.n_prior, removed)
+                return prior_motion.rollout(model, features, s, w.n_steps)[0][None]  # (1, T, 3)
+            return cvae.sample_utterance(model, features, w, n_samples, utterance_seed(seed, u))[0]  # (S, T, 3)
+        return predict
+    return for_group
+
+
+def mean_pose_predictor(prepared, train: list[Utterance]) -> Callable[[str], Predictor]:
+    """group -> the mean of the group's training tracks, at every frame."""
+    def for_group(group):
+        role = group.split("_")[0]
+        mean = np.concatenate([prepared.track(v, role) for v in setup_utterances(train, group)]).mean(0)  # (3,)
+        return lambda u, features, speaker_track: np.broadcast_to(mean, (1, len(features), 3)).copy()
+    return for_group
+
+
+def random_clip_predictor(prepared, train: list[Utterance], seed: int = 0) -> Callable[[str], Predictor]:
+    """group -> a random stretch of a random training track of the group (tiled if the track is shorter)."""
+    def for_group(group):
+        role = group.split("_")[0]
+        tracks = [prepared.track(v, role) for v in setup_utterances(train, group)]
+
+        def predict(u, features, speaker_track):
+            r = np.random.default_rng(utterance_seed(seed, u))
+            t = tracks[r.integers(len(tracks))]
+            start = r.integers(max(len(t) - len(features), 0) + 1)
+            return fit_length(t[start:], len(features))[None]  # (1, T, 3)
+        return predict
+    return for_group
+
+
+def _descriptors(features: np.ndarray, starts: np.ndarray, win: int) -> np.ndarray:
+    """Audio of each window (W, 4 * 40): its features averaged over 4 equal sub-blocks."""
+    f = np.concatenate([features, np.zeros((max(win - len(features), 0), features.shape[1]), features.dtype)])
+    w = f[starts[:, None] + np.arange(win)]  # (W, win, 40)
+    return w.reshape(len(starts), 4, win // 4, -1).mean(2).reshape(len(starts), -1)  # (W, 160)
+
+
+def nearest_neighbour_predictor(prepared, store, train: list[Utterance], win: int = 32) -> Callable[[str], Predictor]:
+    """group -> the training motion whose audio is nearest, window by window, overlap-added."""
+    win -= win % 4  # whole sub-blocks
+
+    def starts_of(T: int) -> np.ndarray:
+        """Window starts every win/2 frames, the last aligned to the end (one padded window if T < win)."""
+        last = max(T - win, 0)
+        return np.unique(np.append(np.arange(0, last + 1, win // 2), last))
+
+    def for_group(group):
+        role = group.split("_")[0]
+        descs, motions = [], []
+        for v in setup_utterances(train, group):
+            if v.n_frames < win:
+                continue
+            starts = starts_of(v.n_frames)
+            descs.append(_descriptors(store.utterance(v), starts, win))
+            motions.append(prepared.track(v, role)[starts[:, None] + np.arange(win)])  # (W, win, 3)
+        descs, motions = np.concatenate(descs), np.concatenate(motions)  # (N, 160), (N, win, 3)
+        hann = np.hanning(win + 2)[1:-1][:, None]  # (win, 1) overlap-add weights, never 0
+
+        def predict(u, features, speaker_track):
+            T = len(features)
+            starts = starts_of(T)
+            d = _descriptors(features, starts, win)  # (W, 160)
+            best = np.argmin(((d[:, None] - descs[None]) ** 2).sum(-1), 1)  # (W,) nearest training window
+            acc, wsum = np.zeros((max(T, win), 3)), np.zeros((max(T, win), 1))
+            for s, b in zip(starts, best):
+                acc[s:s + win] += hann * motions[b]
+                wsum[s:s + win] += hann
+            return (acc / wsum)[:T][None].astype(np.float32)  # (1, T, 3)
+        return predict
+    return for_group
+
+
+def copy_speaker_predictor() -> Callable[[str], Predictor | None]:
+    """group -> for a listener, the speaker's own recorded motion; no predictor for a speaker."""
+    return lambda group: (lambda u, f, speaker_track: speaker_track[None]) if group.startswith("listener") else None
+
+
+# ---------------------------------------------------------------- the test set and the scores
+
+@dataclass
+class TestSet:
+    """Test utterances by group with what every row is scored against."""
+
+    utts: dict[str, list[Utterance]]
+    true: dict[str, list[np.ndarray]]           # recorded (T, 3) normalised
+    speaker: dict[str, list[np.ndarray]]        # the speaker's recorded track of the same utterance
+    features: dict[str, np.ndarray]             # utt_id -> speaker's features (T, 40)
+    alternatives: dict[str, list[np.ndarray]] | None  # generator's (K, T, 3) normalised, synthetic corpora only
+    std_deg: np.ndarray                         # (3,) degrees per normalised unit
+
+
+def build_test_set(corpus, prepared, store, test: list[Utterance], k: int) -> TestSet:
+    """The test split's tracks, features and (on a synthetic corpus) K true alternatives per utterance and role."""
+    from headpose_lib.synthetic import truth
+    utts = {g: setup_utterances(test, g) for g in GROUPS}
+    alts = None
+    if corpus.synthetic:
+        alts = {}
+        for role, groups in ROLE_GROUPS.items():
+            by_id = truth.alternatives_by_utterance(corpus, prepared, [u for g in groups for u in utts[g]], role, k)
+            alts.update({g: [by_id[u.utt_id] for u in utts[g]] for g in groups})
+    return TestSet(utts, {g: [prepared.track(u, g.split("_")[0]) for u in us] for g, us in utts.items()},
+                   {g: [prepared.track(u, "speaker") for u in us] for g, us in utts.items()},
+                   {u.utt_id: store.utterance(u) for u in test}, alts, np.asarray(prepared.std))
+
+
+def run_predictor(for_group, test: TestSet, groups) -> dict[str, list[np.ndarray]]:
+    """Predictions (S, T, 3) for every test utterance of the groups the predictor serves."""
+    out = {}
+    torch.manual_seed(0)
+    for g in groups:
+        p = for_group(g)
+        if p is not None:
+            out[g] = [p(u, test.features[u.utt_id], sp) for u, sp in zip(test.utts[g], test.speaker[g])]
+    return out
+
+
+def mismatched(for_group, test: TestSet, group: str) -> list[np.ndarray]:
+    """Predictions for each utterance driven by the next utterance's audio (and speaker), fitted to its length."""
+    p, us = for_group(group), test.utts[group]
+    out = []
+    for i, u in enumerate(us):
+        j = (i + 1) % len(us)
+        out.append(p(u, fit_length(test.features[us[j].utt_id], u.n_frames), fit_length(test.speaker[group][j], u.n_frames)))
+    return out
+
+
+def ceiling_predictions(test: TestSet, groups) -> dict[str, list[np.ndarray]]:
+    """The generator's alternative 0 of every utterance, as if it were a prediction (1, T, 3)."""
+    return {g: [a[:1] for a in test.alternatives[g]] for g in groups}
+
+
+def mse_floor(test: TestSet, groups) -> float | None:
+    """The best achievable MSE over the groups (`truth.floor_mse`, mean of the axes); None without the truth."""
+    if test.alternatives is None:
+        return None
+    from headpose_lib.synthetic.truth import floor_mse
+    return float(floor_mse([t for g in groups for t in test.true[g]], [a for g in groups for a in test.alternatives[g]]).mean())
+
+
+def score(preds: dict[str, list[np.ndarray]], test: TestSet, floor: float | None, corpus_table: dict,
+          mismatched_preds: dict[str, list[np.ndarray]] | None = None, dtw_step: int = 3, band: float = 20) -> dict:
+    """The metric columns of one row over the groups it has predictions for (normalised units unless named)."""
+    gs = list(preds)
+    first = [p[0] for g in gs for p in preds[g]]  # sample 0 of every utterance, (T, 3) each
+    true = [t for g in gs for t in test.true[g]]
+    row = {"MSE": float(np.mean(np.concatenate([(p - t) ** 2 for p, t in zip(first, true)])))}
+    row["MSE / floor"] = row["MSE"] / floor if floor else np.nan
+    row["MSE deg2"] = float(np.mean(np.concatenate([(p - t) ** 2 for p, t in zip(first, true)]).mean(0) * test.std_deg ** 2))
+    fd = metrics.frechet_suite(first, true, FPS)
+    row.update({"FD pose": fd["pose"], "FD d1": fd["delta1"], "FD d2": fd["delta2"]})
+    h = metrics.motion_hellinger(first, true, FPS)
+    row.update({"H speed": h["speed"], "H accel": h["acceleration"]})
+    row["speed deg/s"] = float(np.mean([np.linalg.norm(metrics.velocity(p * test.std_deg), axis=1).mean() for p in first]))
+    ours = stats.table1({g: [p[0] for p in preds[g]] for g in gs})
+    ratio = np.array([[np.array(ours[g][d]) / np.array(corpus_table[g][d]) for d in ("delta1", "delta2")] for g in gs])
+    with np.errstate(divide="ignore"):
+        row["stats |log|"] = float(np.abs(np.log(ratio)).mean())  # inf for a still prediction (no deltas at all)
+    if test.alternatives is not None:
+        sets = [a for g in gs for a in test.alternatives[g]]
+        best = [metrics.best_of_set(p[::dtw_step], a[1:, ::dtw_step], band) for p, a in zip(first, sets)]
+        row["best CCC"] = float(np.nanmean([b["ccc"] for b in best]))
+        row["least DTW"] = float(np.mean([b["dtw"] / (len(p) / dtw_step) for b, p in zip(best, first)]))  # per frame
+        spreads = [(metrics.pairwise_distance(p) if len(p) > 1 else 0.0) / metrics.pairwise_distance(a[1:])
+                   for g in gs for p, a in zip(preds[g], test.alternatives[g])]
+        row["spread / true"] = float(np.mean(spreads))
+    # does the motion change with the input? the spread across utterances, against that of the recordings
+    row["inputs / true"] = metrics.spread_across_inputs(first) / metrics.spread_across_inputs(true)
+    listeners = [g for g in gs if g.startswith("listener")]
+    if listeners:
+        ev = {g: [coupling.prosodic_events(test.features[u.utt_id]) for u in test.utts[g]] for g in listeners}
+        row["coupling"] = float(np.mean([coupling.coupling_score(p[0][:, 0], e)[0]
+                                         for g in listeners for p, e in zip(preds[g], ev[g])]))
+        if mismatched_preds is not None:
+            row["mismatched"] = float(np.mean([coupling.coupling_score(p[0][:, 0], e)[0]
+                                               for g in listeners for p, e in zip(mismatched_preds[g], ev[g])]))
+    return row
+
+
+def format_summary(rows: dict[str, dict], title: str = "") -> str:
+    """A text table: rows the models and baselines, columns the metrics, with which way is better."""
+    cols = [m for m in METRICS if any(m in r for r in rows.values())]
+    arrow = {"low": "(lower)", "high": "(higher)", "one": "(near 1)", "truth": "(as true)", "context": "(vs coupling)"}
+    lines = [title] if title else []
+    lines.append(f"{'':<18}" + "".join(f"{c:>14}" for c in cols))
+    lines.append(f"{'':<18}" + "".join(f"{arrow[METRICS[c]]:>14}" for c in cols))
+    for name, r in rows.items():
+        lines.append(f"{name:<18}" + "".join(f"{r[c]:14.3f}" if c in r and not np.isnan(r[c]) else f"{'-':>14}" for c in cols))
+    return "\n".join(lines)
+
+
+def winners(rows: dict[str, dict], exclude=("true alternative",)) -> dict[str, str]:
+    """metric -> the best row by the metric's direction (the ceiling rows excluded); "as true" is nearest the truth row."""
+    out = {}
+    for m, way in METRICS.items():
+        cand = {k: r[m] for k, r in rows.items() if k not in exclude and m in r and np.isfinite(r[m])}
+        if not cand or way == "context":
+            continue
+        if way == "truth":
+            ref = next((r[m] for k, r in rows.items() if k in exclude and m in r), None)
+            if ref is None:
+                continue
+            out[m] = min(cand, key=lambda k: abs(np.log(cand[k] / ref)) if cand[k] > 0 else np.inf)
+        elif way == "one":
+            out[m] = min(cand, key=lambda k: abs(np.log(cand[k])) if cand[k] > 0 else np.inf)
+        else:
+            out[m] = (min if way == "low" else max)(cand, key=cand.get)
+    return out
+
+
+def predictors(models: dict, prepared, store, train: list[Utterance], n_samples: int, seed: int = 0) -> dict:
+    """Every row's predictor (group -> predictor): the three models, then the baselines."""
+    return {"BLSTM": model_predictor("BLSTM", models, prepared), "prior motion": model_predictor("prior motion", models, prepared),
+            "CVAE": model_predictor("CVAE", models, prepared, n_samples, seed),
+            "mean pose": mean_pose_predictor(prepared, train), "random clip": random_clip_predictor(prepared, train, seed),
+            "nearest neighbour": nearest_neighbour_predictor(prepared, store, train), "copy speaker": copy_speaker_predictor()}
+
+
+def evaluate(rows_from: dict, test: TestSet, corpus_table: dict) -> dict[str, dict[str, dict]]:
+    """role -> row -> metric: every predictor on the test set, plus the generator's ceiling where there is truth."""
+    out = {}
+    for role, groups in ROLE_GROUPS.items():
+        floor, rows = mse_floor(test, groups), {}
+        for name, for_group in rows_from.items():
+            preds = run_predictor(for_group, test, groups)
+            if preds:
+                mm = {g: mismatched(for_group, test, g) for g in groups} if role == "listener" else None
+                rows[name] = score(preds, test, floor, corpus_table, mm)
+        if test.alternatives is not None:
+            rows["true alternative"] = score(ceiling_predictions(test, groups), test, floor, corpus_table)
+            rows["true alternative"].pop("spread / true")  # one draw against the others: not a diversity measure
+        out[role] = rows
+    return out

@@ -1,0 +1,64 @@
+"""The headpose command: subcommands, one-line errors and exit codes."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from headpose_lib.app.cli import main
+
+
+def test_generate_and_prepare(tmp_path, capsys):
+    out = tmp_path / "c"
+    assert main(["corpus", "generate", "--profile", "tiny", "--seed", "1", "--out", str(out)]) == 0
+    assert (out / "corpus.json").is_file()
+    assert main(["corpus", "prepare", str(out)]) == 0
+    assert "prepared" in capsys.readouterr().out
+
+
+def test_errors_are_one_line_with_exit_status_2(tmp_path):
+    out = tmp_path / "c"
+    main(["corpus", "generate", "--profile", "tiny", "--seed", "1", "--out", str(out)])
+    lm = out / "sessions" / "s000" / "landmarks_A.npy"
+    x = np.load(lm)
+    x[0, 0, 0] = np.nan
+    np.save(lm, x)
+    r = subprocess.run([sys.executable, "-m", "headpose_lib.app.cli", "corpus", "prepare", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "landmarks_A.npy" in lines[0] and "Traceback" not in r.stderr
+
+
+def test_generate_refuses_to_overwrite(tmp_path, capsys):
+    out = tmp_path / "c"
+    assert main(["corpus", "generate", "--profile", "tiny", "--out", str(out)]) == 0
+    assert main(["corpus", "generate", "--profile", "tiny", "--out", str(out)]) == 2
+    assert "already holds a corpus" in capsys.readouterr().err
+    assert main(["corpus", "generate", "--profile", "nope", "--out", str(tmp_path / "d")]) == 2
+
+
+@pytest.mark.parametrize("family", ["blstm", "prior_motion", "cvae"])
+def test_train_then_predict_with_the_checkpoint(family, tiny_corpus, tmp_path, capsys):
+    argv = ["train", family, "speaker_AB", "--corpus", str(tiny_corpus), "--max-epochs", "1", "--n-steps", "32",
+            "--span-k", "3", "--hidden", "4", "--layers", "1"]
+    assert main(argv) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    ckpt = Path(line.split("checkpoint ")[1].split(" (")[0])
+    assert ckpt.is_file() and ckpt.parent.parent.name == family
+    assert main(["models", "--corpus", str(tiny_corpus)]) == 0
+    assert str(ckpt) in capsys.readouterr().out
+    wav = tiny_corpus / "sessions" / "s000" / "audio_A.wav"
+    out = tmp_path / "motion.csv"
+    assert main(["predict", str(wav), "--model", str(ckpt), "--role", "speaker", "--out", str(out), "--quiet"]) == 0
+    assert out.is_file()
+
+
+def test_train_refuses_sizes_outside_the_paper(tiny_corpus, capsys):
+    assert main(["train", "blstm", "speaker_A", "--corpus", str(tiny_corpus), "--n-steps", "5"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "n_steps must lie in 29..129" in err[0]
+    assert main(["train", "blstm", "speaker_C", "--corpus", str(tiny_corpus)]) == 2
+    assert "unknown setup" in capsys.readouterr().err

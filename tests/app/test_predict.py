@@ -1,0 +1,188 @@
+"""headpose predict: every model family end to end, and one-line errors that leave nothing behind."""
+
+import csv
+import wave
+
+import numpy as np
+import pytest
+import soundfile as sf
+import torch
+
+from headpose_lib.app.cli import main
+from headpose_lib.app.export import read_motion, read_motion_samples
+from headpose_lib.core.conventions import n_frames_for
+from headpose_lib.models import blstm, cvae, prior_motion
+from headpose_lib.training.checkpoint import save_checkpoint
+
+SR = 22050  # not the corpus rate: predict must resample
+MODELS = {
+    "blstm": (blstm.BLSTM(blstm.BLSTMConfig(n_hidden=4, n_layers=1, span_k=3)), {"n_steps": 32, "span_k": 3}),
+    "prior_motion": (prior_motion.PriorMotionBLSTM(prior_motion.PriorMotionConfig(n_hidden=4, n_layers=1,
+                                                                                  n_motion_hidden=4)),
+                     {"n_steps": 32, "span_k": 1}),
+    "cvae": (cvae.CVAE(cvae.CVAEConfig(n_hidden=4, n_layers=1, n_encoder_hidden=4, span_k=3)), {"n_steps": 32, "span_k": 3}),
+}
+
+
+@pytest.fixture(scope="module")
+def ckpts(tmp_path_factory):
+    """A small checkpoint of every family, each for the speaker, with a plausible normalisation."""
+    d = tmp_path_factory.mktemp("ckpt")
+    torch.manual_seed(0)
+    out = {}
+    for fam, (model, window) in MODELS.items():
+        extra = {"family": fam, "setup": "speaker_AB", "role": "speaker", "window": {**window, "hop": 8},
+                 "feature_norm": {"mean": [-8.0] * 40, "std": [3.0] * 40},
+                 "motion_norm": {"mean_deg": [1.0, -2.0, 0.5], "std_deg": [4.0, 6.0, 2.0]}}
+        save_checkpoint(d / f"{fam}.pt", model, model.model_config(), extra=extra)
+        out[fam] = d / f"{fam}.pt"
+    return out
+
+
+@pytest.fixture(scope="module")
+def speech(tmp_path_factory):
+    """3 s of stereo 'speech' at 22.05 kHz: a syllable-rate modulated tone on the left, silence on the right."""
+    t = np.arange(3 * SR) / SR
+    left = 0.3 * np.sin(2 * np.pi * 180 * t) * (0.5 + 0.5 * np.sin(2 * np.pi * 4 * t))
+    path = tmp_path_factory.mktemp("speech") / "speech.wav"
+    sf.write(path, np.stack([left, np.zeros_like(left)], 1), SR, subtype="PCM_16")
+    return path
+
+
+def run(argv, capsys):
+    rc = main(["predict", *argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    return rc, [line for line in err if "predicting" not in line]
+
+
+def test_blstm_csv_has_a_row_per_frame_at_59_94_fps(ckpts, speech, tmp_path, capsys):
+    out = tmp_path / "a.csv"
+    rc, err = run([str(speech), "--model", str(ckpts["blstm"]), "--role", "speaker", "--out", str(out), "--quiet"], capsys)
+    assert rc == 0 and not err
+    rows = list(csv.DictReader(out.open()))
+    assert len(rows) == n_frames_for(3 * 16000) and list(rows[0]) == ["frame", "time_s", "x_deg", "y_deg", "z_deg"]
+    assert float(rows[60]["time_s"]) == pytest.approx(60 * 1001 / 60000, abs=1e-6)
+    from headpose_lib.app.predict import predict_features, speech_features
+    from headpose_lib.training.cache import load_model
+    model, ckpt = load_model(ckpts["blstm"])
+    expected = predict_features(model, ckpt, speech_features(speech, ckpt["extra"]["feature_norm"]))[0]  # degrees
+    np.testing.assert_allclose(read_motion(out), expected, atol=2e-6)  # the file holds the model's output in degrees
+
+
+def test_cvae_samples_are_reproducible_from_the_seed(ckpts, speech, tmp_path, capsys):
+    paths = [tmp_path / f"{n}.npz" for n in ("a", "b", "c")]
+    for p, s in zip(paths, (5, 5, 6)):
+        rc, _ = run([str(speech), "--model", str(ckpts["cvae"]), "--role", "speaker", "--samples", "3",
+                     "--seed", str(s), "--out", str(p), "--quiet"], capsys)
+        assert rc == 0
+    a, b, c = (read_motion_samples(p) for p in paths)
+    assert a.shape[0] == 3 and np.array_equal(a, b) and not np.allclose(a, c)
+    assert np.abs(a[0] - a[1]).max() > 0
+
+
+def test_prior_motion_starts_from_rest_or_from_the_given_motion(ckpts, speech, tmp_path, capsys):
+    base = [str(speech), "--model", str(ckpts["prior_motion"]), "--role", "speaker", "--quiet", "--out"]
+    prior = tmp_path / "prior.csv"
+    rc, _ = run([*base, str(tmp_path / "rest.csv")], capsys)
+    assert rc == 0
+    from headpose_lib.app.export import write_motion
+    write_motion(prior, np.tile([[20.0, -30.0, 10.0]], (50, 1)))
+    rc, _ = run([*base, str(tmp_path / "moved.csv"), "--prior", str(prior)], capsys)
+    assert rc == 0
+    rest, moved = read_motion(tmp_path / "rest.csv"), read_motion(tmp_path / "moved.csv")
+    assert rest.shape == moved.shape and not np.allclose(rest[:10], moved[:10])
+
+
+def test_flac_at_another_rate_gives_the_same_frames(ckpts, speech, tmp_path, capsys):
+    x, sr = sf.read(speech)
+    flac = tmp_path / "speech.flac"
+    sf.write(flac, x[:, 0], sr)
+    rc, _ = run([str(flac), "--model", str(ckpts["blstm"]), "--role", "speaker", "--out", str(tmp_path / "f.npz"),
+                 "--quiet", "--channel", "0"], capsys)
+    assert rc == 0 and read_motion(tmp_path / "f.npz").shape == (n_frames_for(3 * 16000), 3)
+
+
+def test_channel_picks_one_side(ckpts, speech, tmp_path, capsys):
+    base = [str(speech), "--model", str(ckpts["blstm"]), "--role", "speaker", "--quiet", "--out"]
+    assert run([*base, str(tmp_path / "l.csv"), "--channel", "0"], capsys)[0] == 0
+    rc, err = run([*base, str(tmp_path / "r.csv"), "--channel", "1"], capsys)  # the silent side
+    assert rc == 2 and "silent" in err[0] and not (tmp_path / "r.csv").exists()
+    rc, err = run([*base, str(tmp_path / "x.csv"), "--channel", "7"], capsys)
+    assert rc == 2 and len(err) == 1 and "channel" in err[0]
+
+
+def _wav_bytes(path, samples, sr=16000):
+    with wave.open(str(path), "wb") as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(sr)
+        w.writeframes((np.asarray(samples) * 20000).astype("<i2").tobytes())
+
+
+def _bad_audio(kind, d):
+    p = d / f"{kind}.wav"
+    if kind == "missing":
+        return p
+    if kind == "empty":
+        p.write_bytes(b"")
+    elif kind == "truncated":
+        _wav_bytes(p, np.random.default_rng(0).normal(0, 0.1, 16000))
+        p.write_bytes(p.read_bytes()[:30])
+    elif kind == "not_audio":
+        p = d / "notes.mp3"
+        p.write_text("this is not audio\n")
+    elif kind == "too_short":
+        _wav_bytes(p, np.random.default_rng(0).normal(0, 0.1, 200))  # 12.5 ms
+    elif kind == "silence":
+        _wav_bytes(p, np.zeros(16000))
+    elif kind == "nan":
+        x = np.random.default_rng(0).normal(0, 0.1, 16000).astype(np.float32)
+        x[500] = np.nan
+        sf.write(p, x, 16000, subtype="FLOAT")
+    return p
+
+
+@pytest.mark.parametrize("kind,words", [("missing", "does not exist"), ("empty", ""), ("truncated", ""),
+                                        ("not_audio", ""), ("too_short", "shorter than one analysis window"),
+                                        ("silence", "silent"), ("nan", "NaN")])
+def test_bad_audio_gives_one_line_and_no_output(kind, words, ckpts, tmp_path, capsys):
+    path, out = _bad_audio(kind, tmp_path), tmp_path / "out.csv"
+    rc, err = run([str(path), "--model", str(ckpts["blstm"]), "--role", "speaker", "--out", str(out), "--quiet"], capsys)
+    assert rc == 2 and len(err) == 1 and err[0].startswith("headpose: error:") and path.name in err[0]
+    assert words in err[0] and not out.exists() and "Traceback" not in err[0]
+
+
+def test_bad_requests_are_refused_before_any_work(ckpts, speech, tmp_path, capsys):
+    foreign = tmp_path / "foreign.pt"
+    save_checkpoint(foreign, torch.nn.Linear(2, 2), {})
+    text = tmp_path / "text.pt"
+    text.write_text("not a checkpoint")
+    cases = [
+        (["--model", str(ckpts["blstm"]), "--samples", "3"], "deterministic"),
+        (["--model", str(ckpts["blstm"]), "--prior", str(speech)], "takes no prior motion"),
+        (["--model", str(foreign)], "not one of the headpose models"),
+        (["--model", str(text)], "not a torch checkpoint"),
+        (["--model", str(tmp_path / "none.pt")], "does not exist"),
+        (["--model", str(ckpts["blstm"]), "--out", str(tmp_path / "no" / "such" / "a.csv")], "does not exist"),
+        (["--model", str(ckpts["blstm"]), "--out", str(tmp_path / "a.txt")], "unknown output format"),
+        (["--model", str(ckpts["blstm"]), "--role", "listener"], "use --role speaker"),
+        (["--model", str(ckpts["prior_motion"]), "--prior", str(tmp_path / "none.csv")], "none.csv"),
+    ]
+    for extra, words in cases:
+        argv = [str(speech), "--role", "speaker", "--out", str(tmp_path / "out.csv"), "--quiet", *extra]
+        if argv.count("--role") == 2:
+            argv = argv[:1] + argv[3:]  # the case's own --role replaces the default
+        if argv.count("--out") == 2:
+            i = argv.index("--out")
+            argv = argv[:i] + argv[i + 2:]
+        rc, err = run(argv, capsys)
+        assert rc == 2 and len(err) == 1 and words in err[0], (extra, err)
+        assert not (tmp_path / "out.csv").exists() and not (tmp_path / "a.txt").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["foreign.pt", "text.pt"]  # no temporary files left
+
+
+def test_debug_shows_the_traceback(ckpts, tmp_path):
+    from headpose_lib.core.errors import HeadposeError
+    with pytest.raises(HeadposeError):
+        main(["--debug", "predict", str(tmp_path / "none.wav"), "--model", str(ckpts["blstm"]), "--role", "speaker",
+              "--out", str(tmp_path / "o.csv")])

@@ -1,0 +1,217 @@
+"""Importing real recordings (OpenFace or plain CSV pose, audio, turns) as a corpus session."""
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from headpose_lib.app.cli import main
+from headpose_lib.core.errors import HeadposeError
+from headpose_lib.core.rotation import euler_to_matrix
+from headpose_lib.corpus import importers, prepare
+from headpose_lib.corpus.check import check_corpus
+from headpose_lib.corpus.load import load_corpus
+
+OF_FPS, OF_SECONDS = 30.0, 20.0
+LOW_CONFIDENCE = (300, 330)  # source frames 300..329 of actor A (10 s to 11 s) have confidence 0.5
+FAILED_FRAME = 100           # source frame of actor B with success 0
+TURNS = [("alice", 0.5, 4.0), ("bob", 4.2, 9.0), ("alice", 9.5, 12.0), ("bob", 12.5, 13.2), ("bob", 13.5, 19.0)]
+NAMES = {"alice": "A", "bob": "B"}
+FRAME_TIME = 1001 / 60000
+
+
+def _openface_angles(t, actor):
+    """The analytic OpenFace pose_Rx, pose_Ry, pose_Rz (radians) of an actor at times t."""
+    phase = 0.0 if actor == "A" else 1.3
+    return (0.2 * np.sin(2 * np.pi * 0.3 * t + phase), 0.3 * np.sin(2 * np.pi * 0.2 * t + 1 + phase),
+            0.1 * np.cos(2 * np.pi * 0.25 * t + phase))
+
+
+def _axis(axis, a):
+    """Right-handed rotation matrices (N, 3, 3) about one axis, written out independently of the library."""
+    c, s = np.cos(a), np.sin(a)
+    m = np.zeros((len(a), 3, 3))
+    i, j = [(1, 2), (2, 0), (0, 1)][axis]
+    m[:, axis, axis] = 1
+    m[:, i, i], m[:, i, j], m[:, j, i], m[:, j, j] = c, -s, s, c
+    return m
+
+
+def _expected_matrices(t, actor):
+    """Head rotation in headpose's frame (x right, y up, z to the camera) from OpenFace's (x right, y down, z forward)."""
+    rx, ry, rz = _openface_angles(t, actor)
+    r_of = _axis(0, rx) @ _axis(1, ry) @ _axis(2, rz)  # (N, 3, 3) OpenFace R = Rx Ry Rz
+    d = np.diag([1.0, -1.0, -1.0])
+    return d @ r_of @ d
+
+
+def _write_openface(path, actor):
+    """A FeatureExtraction-style CSV with spaces after the commas, as OpenFace writes it."""
+    n = int(OF_SECONDS * OF_FPS) + 1
+    t = np.arange(n) / OF_FPS
+    rx, ry, rz = _openface_angles(t, actor)
+    conf = np.full(n, 0.98)
+    success = np.ones(n, dtype=int)
+    if actor == "A":
+        conf[LOW_CONFIDENCE[0]:LOW_CONFIDENCE[1]] = 0.5
+    else:
+        success[FAILED_FRAME] = 0
+        rx[FAILED_FRAME] = ry[FAILED_FRAME] = rz[FAILED_FRAME] = 0.0
+    lines = ["frame, face_id, timestamp, confidence, success, pose_Tx, pose_Ty, pose_Tz, pose_Rx, pose_Ry, pose_Rz, AU01_r"]
+    for k in range(n):
+        lines.append(f"{k + 1}, 0, {t[k]:.3f}, {conf[k]:.2f}, {success[k]}, 10.0, -5.0, 600.0, "
+                     f"{rx[k]:.6f}, {ry[k]:.6f}, {rz[k]:.6f}, 0.1")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.fixture()
+def recordings(tmp_path):
+    """OpenFace CSVs, a stereo 44.1 kHz WAV (speech on channel 1) and a mono 16 kHz FLAC, a CSV and an RTTM of turns."""
+    src = tmp_path / "src"
+    src.mkdir()
+    files = {"pose": {a: _write_openface(src / f"of_{a}.csv", a) for a in "AB"}}
+    t = np.arange(21 * 44100) / 44100
+    stereo = np.stack([np.zeros_like(t), 0.5 * np.sin(2 * np.pi * 220 * t)], axis=1)  # (n, 2)
+    sf.write(src / "A.wav", stereo, 44100, subtype="PCM_16")
+    sf.write(src / "B.flac", 0.3 * np.sin(2 * np.pi * 150 * np.arange(21 * 16000) / 16000), 16000)
+    files["audio"] = {"A": src / "A.wav", "B": src / "B.flac"}
+    (src / "turns.csv").write_text("speaker,start_s,end_s\n" + "".join(f"{n},{s},{e}\n" for n, s, e in TURNS))
+    (src / "turns.rttm").write_text("".join(f"SPEAKER conv1 1 {s:.3f} {e - s:.3f} <NA> <NA> {n} <NA> <NA>\n"
+                                            for n, s, e in TURNS))
+    files["src"] = src
+    return files
+
+
+def _import(out, rec, turns="turns.csv", **kw):
+    return importers.import_session(out, "conv1", pose=rec["pose"], audio=rec["audio"], utterances=rec["src"] / turns,
+                                    speaker_names=NAMES, audio_channel={"A": 1, "B": "mean"}, **kw)
+
+
+def test_openface_import_resamples_converts_and_masks(tmp_path, recordings):
+    report = _import(tmp_path / "corpus", recordings)
+    corpus = load_corpus(tmp_path / "corpus")
+    assert not corpus.synthetic and corpus.meta["synthetic"] is False
+    s = corpus.session("conv1")
+    assert s.n_frames == report.n_frames == int(OF_SECONDS / FRAME_TIME) + 1  # the pose ends first
+    assert report.source_fps["A"] == pytest.approx(OF_FPS, rel=1e-3)
+    t = np.arange(s.n_frames) * FRAME_TIME  # (n_frames,)
+    src_t = np.arange(int(OF_SECONDS * OF_FPS) + 1) / OF_FPS
+    for actor, (first, end) in (("A", LOW_CONFIDENCE), ("B", (FAILED_FRAME, FAILED_FRAME + 1))):
+        pose, valid = s.pose(actor), s.valid(actor)  # (n_frames, 3), (n_frames,)
+        assert pose.dtype == np.float32 and np.isfinite(pose).all()
+        # invalid exactly where an interpolation neighbour is a bad source frame
+        expected_invalid = (t > src_t[first - 1] + 1e-9) & (t < src_t[end] - 1e-9)
+        np.testing.assert_array_equal(~valid, expected_invalid)
+        assert (pose[~valid] == 0).all()
+        # the angles are the analytic signal converted to headpose's convention (linear interpolation error only)
+        np.testing.assert_allclose(euler_to_matrix(pose[valid]), _expected_matrices(t[valid], actor), atol=1e-3)
+        rx, ry, _ = _openface_angles(t[valid], actor)
+        assert np.corrcoef(pose[valid, 0], rx)[0, 1] > 0.99 and np.corrcoef(pose[valid, 1], -ry)[0, 1] > 0.99
+    assert report.invalid_frames["A"] == int((~s.valid("A")).sum()) > 55
+
+
+def test_turns_audio_and_prepare_excludes_invalid_utterance(tmp_path, recordings):
+    report = _import(tmp_path / "corpus", recordings)
+    s = load_corpus(tmp_path / "corpus").session("conv1")
+    fps = 60000 / 1001
+    kept = [t for t in TURNS if t[2] - t[1] >= 1.0]
+    assert report.n_short == 1 and report.n_utterances == len(s.utterances) == len(kept)
+    assert [(u.speaker, u.start_frame, u.end_frame) for u in s.utterances] == \
+        [(NAMES[n], round(a * fps), round(b * fps)) for n, a, b in kept]
+    audio_a, info = s.audio("A"), sf.info(str(s.path("audio", "A")))
+    assert info.samplerate == 16000 and info.channels == 1
+    assert np.sqrt(np.mean(audio_a ** 2)) == pytest.approx(0.5 / np.sqrt(2), rel=0.02)  # channel 1, not the silent 0
+    assert check_corpus(tmp_path / "corpus") == []
+    p = prepare.prepare(tmp_path / "corpus")
+    rows = {r["utt_id"]: r for r in p.table}
+    lost_a = [u.utt_id for u in s.utterances if u.start_frame <= 11 * fps and u.end_frame >= 10 * fps]
+    lost_b = [u.utt_id for u in s.utterances if u.start_frame <= FAILED_FRAME / OF_FPS * fps <= u.end_frame]
+    assert len(lost_a) == len(lost_b) == 1 and lost_a != lost_b
+    assert "invalid frames of A" in rows[lost_a[0]]["reason"]
+    assert "invalid frames of B" in rows[lost_b[0]]["reason"]
+    assert {k for k, r in rows.items() if r["kept"] == "0"} == {*lost_a, *lost_b}
+    assert {*lost_a, *lost_b}.isdisjoint(u.utt_id for u in p.utterances())
+
+
+def test_rttm_gives_the_same_utterances(tmp_path, recordings):
+    _import(tmp_path / "a", recordings)
+    _import(tmp_path / "b", recordings, turns="turns.rttm")
+    csv_file, rttm_file = (tmp_path / x / "sessions" / "conv1" / "utterances.csv" for x in "ab")
+    assert csv_file.read_text() == rttm_file.read_text()
+
+
+def test_plain_csv_pose_in_degrees(tmp_path, recordings):
+    t = np.arange(0, 20.0, 1 / 25)  # 25 fps
+    x = np.stack([10 * np.sin(t), 20 * np.cos(0.5 * t), 5 * np.sin(0.3 * t)], axis=1)  # (N, 3) degrees
+    rows = [f"{a:.4f},{b:.6f},{c:.6f},{d:.6f}" for a, (b, c, d) in zip(t, x)]
+    rows[200] = f"{t[200]:.4f},,,"  # a lost frame
+    for a in "AB":
+        (recordings["src"] / f"pose_{a}.csv").write_text("time,x,y,z\n" + "\n".join(rows) + "\n")
+    pose = {a: recordings["src"] / f"pose_{a}.csv" for a in "AB"}
+    importers.import_session(tmp_path / "c", "s0", pose=pose, audio=recordings["audio"], pose_format="csv",
+                             utterances=recordings["src"] / "turns.csv", speaker_names=NAMES)
+    s = load_corpus(tmp_path / "c").session("s0")
+    tf = np.arange(s.n_frames) * FRAME_TIME
+    valid = s.valid("A")
+    np.testing.assert_array_equal(~valid, (tf > t[199]) & (tf < t[201]))
+    expected = np.stack([np.interp(tf, t, x[:, i]) for i in range(3)], axis=1)  # (n_frames, 3)
+    np.testing.assert_allclose(s.pose("A")[valid], expected[valid], atol=1e-4)
+
+
+def test_gap_of_more_than_two_source_frames_is_masked(recordings):
+    t = np.delete(np.arange(40) / 30, [10, 11, 20])  # two missing frames after 9, one after 18
+    track = importers.PoseTrack(t, np.ones((len(t), 3)), np.ones(len(t), dtype=bool))
+    _, valid = importers.resample_pose(track, 60)
+    tf = np.arange(60) * FRAME_TIME
+    np.testing.assert_array_equal(~valid, (tf > 9 / 30) & (tf < 12 / 30) | (tf > 39 / 30))
+
+
+def test_second_session_and_overwrite(tmp_path, recordings):
+    out = tmp_path / "corpus"
+    _import(out, recordings)
+    with pytest.raises(HeadposeError, match="already exists"):
+        _import(out, recordings)
+    _import(out, recordings, overwrite=True)
+    importers.import_session(out, "conv2", pose=recordings["pose"], audio=recordings["audio"],
+                             utterances=recordings["src"] / "turns.rttm", speaker_names=NAMES)
+    assert [s.session_id for s in load_corpus(out).sessions] == ["conv1", "conv2"]
+    assert sorted(p.name for p in (out / "sessions").iterdir()) == ["conv1", "conv2"]  # no temporary folders left
+
+
+@pytest.mark.parametrize("how,problem", [
+    ("unmapped", "speaker 'alice' is not mapped"),
+    ("no_pose_column", "missing column(s) pose_Rz"),
+    ("backwards_time", "timestamps must increase"),
+    ("bad_turn", "must be before end_s"),
+])
+def test_bad_input_is_one_line_and_writes_nothing(tmp_path, recordings, how, problem):
+    src, names = recordings["src"], NAMES
+    if how == "unmapped":
+        names = {"bob": "B"}
+    elif how == "no_pose_column":
+        p = recordings["pose"]["B"]
+        p.write_text(p.read_text().replace(", pose_Rz", ", pose_Rq"))
+    elif how == "backwards_time":
+        p = recordings["pose"]["A"]
+        lines = p.read_text().splitlines()
+        lines[5], lines[6] = lines[6], lines[5]
+        p.write_text("\n".join(lines) + "\n")
+    else:
+        (src / "turns.csv").write_text("speaker,start_s,end_s\nalice,3.0,2.0\n")
+    with pytest.raises(HeadposeError, match=problem.replace("(", r"\(").replace(")", r"\)")) as err:
+        importers.import_session(tmp_path / "corpus", "c", pose=recordings["pose"], audio=recordings["audio"],
+                                 utterances=src / "turns.csv", speaker_names=names)
+    assert "\n" not in str(err.value) and str(src) in str(err.value)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["src"]
+
+
+def test_cli_import(tmp_path, recordings, capsys):
+    src = recordings["src"]
+    argv = ["corpus", "import", "--out", str(tmp_path / "c"), "--session", "s1",
+            "--pose-a", str(src / "of_A.csv"), "--pose-b", str(src / "of_B.csv"),
+            "--audio-a", str(src / "A.wav"), "--audio-b", str(src / "B.flac"), "--channel-a", "1",
+            "--utterances", str(src / "turns.rttm"), "--speaker", "alice=A", "--speaker", "bob=B"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "imported session s1" in out and "1 utterance(s) under 1 s" in out
+    assert main(argv) == 2 and "already exists" in capsys.readouterr().err

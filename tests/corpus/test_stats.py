@@ -1,0 +1,40 @@
+"""Motion statistics and the reading of Table 1."""
+
+import numpy as np
+import pytest
+
+from headpose_lib.core import paper
+from headpose_lib.corpus import stats
+
+
+def test_delta_orders():
+    x = np.arange(10.0)[:, None] ** 2 * np.ones((1, 3))
+    np.testing.assert_allclose(stats.delta(x, 1)[:, 0], 2 * np.arange(9) + 1)
+    np.testing.assert_allclose(stats.delta(x, 2), 2.0)
+
+
+def test_utterance_stats_layout():
+    t = np.linspace(0, 1, 50)
+    track = np.stack([t, -t, np.zeros_like(t)], 1)
+    s = stats.utterance_stats(track)
+    assert s.shape == (3, 4, 3)
+    assert s[0, stats.STATS.index("max"), 0] == pytest.approx(1.0)
+    assert s[1, stats.STATS.index("min"), 1] == pytest.approx(-1 / 49)
+
+
+def test_median_of_pooled_absolute_extrema():
+    # three utterances whose delta-1 extrema on x are (min, max) = (-1, 2), (-3, 4), (-5, 6)
+    tracks = []
+    for lo, hi in ((-1, 2), (-3, 4), (-5, 6)):
+        d = np.array([lo, hi, 0.0])
+        tracks.append(np.stack([np.r_[0, np.cumsum(d)]] * 3, 1))
+    table = stats.table1({"speaker_A": tracks})
+    assert table["speaker_A"]["delta1"][0] == pytest.approx(np.median([1, 2, 3, 4, 5, 6]))
+
+
+def test_paper_tables_load_and_ratio():
+    tables = paper.load_paper_tables()
+    t1 = tables["table1_corpus"]
+    assert stats.as_array(t1).shape == (4, 2, 3)
+    np.testing.assert_allclose(stats.ratio_table(t1, t1), 1.0)
+    assert "ratio" in stats.format_side_by_side(t1, t1)
