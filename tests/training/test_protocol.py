@@ -97,6 +97,75 @@ def test_paper_schedule_divides_lr_by_ten_down_to_1e5_then_stops(tmp_path):
     assert res.stopped == "protocol" and res.best_epoch == 3 and res.best_val_loss == 1.0
 
 
+@pytest.fixture()
+def optimizers(monkeypatch):
+    """Every RMSprop that train() makes, in order, each logging (lr, alpha, state empty) at each of its steps."""
+    made = []
+
+    class Recording(torch.optim.RMSprop):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.steps = []
+            made.append(self)
+
+        def step(self, closure=None):
+            group = self.param_groups[0]
+            self.steps.append((group["lr"], group["alpha"], not self.state))
+            return super().step(closure)
+
+    monkeypatch.setattr(torch.optim, "RMSprop", Recording)
+    return made
+
+
+def test_the_optimizer_runs_each_phase_at_its_lr_with_a_fresh_rmsprop(tmp_path, optimizers):
+    loss_fn, train_b, val_b = scripted([3, 2, 1], tail=1.5)  # a plateau after epoch 3: 8 + 5 + 5 epochs
+    moves = []  # per epoch: |weights after its one training step - weights before|
+
+    def tracking(model, batch):
+        w = torch.cat([p.detach().flatten().clone() for p in model.parameters()])
+        if model.training:
+            moves.append(w)
+        else:
+            moves[-1] = (w - moves[-1]).abs()
+        return loss_fn(model, batch)
+
+    res = train(tiny_model(), tracking, train_b, val_b, tmp_path, TrainConfig(), MODEL_CONFIG, progress=False)
+    assert len(res.history) == 18 and len(optimizers) == 3  # one optimizer per phase, none reused
+    for opt, lr, n in zip(optimizers, [1e-3, 1e-4, 1e-5], [8, 5, 5]):
+        assert [s[0] for s in opt.steps] == [lr] * n and {s[1] for s in opt.steps} == {0.9}
+        assert [s[2] for s in opt.steps] == [True] + [False] * (n - 1)  # empty statistics at its first step only
+    # The effect: RMSprop's first step from empty statistics moves every weight by lr / sqrt(1 - alpha).
+    for epoch, lr in ((1, 1e-3), (9, 1e-4), (14, 1e-5)):
+        torch.testing.assert_close(moves[epoch - 1], torch.full_like(moves[epoch - 1], lr / math.sqrt(0.1)),
+                                   rtol=1e-3, atol=0)
+
+
+def test_a_resumed_run_continues_the_phase_with_the_saved_optimizer(tmp_path, optimizers):
+    loss_fn, train_b, val_b = scripted([3, 2, 1], tail=1.5)
+    train(tiny_model(), loss_fn, train_b, val_b, tmp_path, TrainConfig(max_epochs=10), MODEL_CONFIG, progress=False)
+    optimizers.clear()
+    loss_fn, train_b, val_b = scripted([3, 2, 1], tail=1.5)
+    train(tiny_model(), loss_fn, train_b, val_b, tmp_path, TrainConfig(max_epochs=15), MODEL_CONFIG, progress=False)
+    assert [s[0] for s in optimizers[0].steps] == [1e-4] * 3 and not optimizers[0].steps[0][2]  # epochs 11-13
+    assert [s[0] for s in optimizers[1].steps] == [1e-5] * 2 and optimizers[1].steps[0][2]  # epochs 14-15
+
+
+@pytest.mark.parametrize("where", ["training", "validation"])
+def test_a_nan_loss_stops_the_run_and_keeps_the_finished_epochs(tmp_path, where):
+    loss_fn, train_b, val_b = scripted([3, 2, 1], tail=1.5)
+    epochs = []  # finished epochs, from on_epoch
+
+    def poisoned(model, batch):
+        loss = loss_fn(model, batch)
+        return loss * math.nan if len(epochs) == 2 and model.training == (where == "training") else loss
+
+    with pytest.raises(HeadposeError, match=f"{where} loss is nan in epoch 3") as err:
+        train(tiny_model(), poisoned, train_b, val_b, tmp_path, TrainConfig(prune=False), MODEL_CONFIG,
+              progress=False, on_epoch=epochs.append)
+    assert str(tmp_path) in str(err.value) and "\n" not in str(err.value)
+    assert sorted(epoch_files(tmp_path)) == [1, 2] and not (tmp_path / "best.pt").exists()  # epoch 3 not saved
+
+
 def test_patience_counts_epochs_since_the_last_strict_improvement(tmp_path):
     # epochs 4-7 stale, epoch 8 improves (resets the count), epochs 9-13 stale; a tie (0.5 at epoch 9) is no improvement
     loss_fn, train_b, val_b = scripted([3, 2, 1, 1.5, 1.5, 1.5, 1.5, 0.5, 0.5], tail=0.7)
@@ -139,7 +208,10 @@ def test_a_checkpoint_every_epoch_and_pruning_keeps_last_and_best(tmp_path):
         ck = load_checkpoint(p)
         assert ck["epoch"] == e and len(ck["history"]) == e and ck["extra"] == {"mean": [0.0, 1.0]}
         assert ck["model_class"] == "Linear" and ck["model_config"] == MODEL_CONFIG
-        assert ck["val_loss"] == ck["history"][-1]["val_loss"] and ck["lr"] == ck["history"][-1]["lr"]
+        assert ck["val_loss"] == ck["history"][-1]["val_loss"]
+        group = ck["optimizer"]["param_groups"][0]  # what the optimizer held, not the run's own record
+        assert group["lr"] == ck["lr"] == TrainConfig(**FAST).lrs()[ck["training"]["phase"]]
+        assert group["alpha"] == 0.9
     _, res = run(tmp_path / "pruned", max_epochs=6)
     assert sorted(epoch_files(tmp_path / "pruned")) == sorted({6, res.best_epoch})
     assert strip(res.history) == strip(load_checkpoint(tmp_path / "all" / "best.pt")["history"])
