@@ -1,9 +1,12 @@
-"""The watchable head: template landmarks turned by the angles, embedded and saved."""
+"""Watching: the template turned by the angles, stills written whole, videos embedded."""
 
 import numpy as np
+import pytest
 
+from headpose_lib.core.errors import HeadposeError
 from headpose_lib.core.rotation import euler_to_matrix
 from headpose_lib.evaluation import animation
+from headpose_lib.evaluation.scene import Partner
 from headpose_lib.synthetic import face
 
 
@@ -17,10 +20,22 @@ def test_head_points_rotate_the_template():
     assert abs(d[1, 0] - d[0, 0]) > 10
 
 
-def test_animation_embeds_and_saves(tmp_path):
-    tracks = {"one": np.zeros((30, 3)), "two": np.tile([5.0, 10.0, 0.0], (30, 1))}
-    anim = animation.animate(tracks, {"one": "A", "two": "B"}, fps_out=10, title="test")
-    html = animation.to_html(anim)
-    assert "<script" in html and "frames" in html.lower()
-    path = animation.save_gif(anim, tmp_path / "head.gif", fps_out=10)
-    assert path.read_bytes()[:4] == b"GIF8" and sorted(p.name for p in tmp_path.iterdir()) == ["head.gif"]
+def test_still_is_a_png_that_shows_the_pose(tmp_path):
+    rest, nod = np.zeros((60, 3)), np.tile([15.0, 0.0, 0.0], (60, 1))
+    a = animation.still([Partner(rest, "rest", "A", True)], None, 0.5, tmp_path / "rest.png", size=(320, 240))
+    b = animation.still([Partner(nod, "nod", "A", True)], None, 0.5, tmp_path / "nod.png", size=(320, 240), colours=64)
+    from PIL import Image
+    ia, ib = np.asarray(Image.open(a).convert("RGB"), float), np.asarray(Image.open(b).convert("RGB"), float)
+    assert ia.shape == (240, 320, 3) and np.abs(ia - ib).mean() > 1.0  # a 15 degree nod changes the picture
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["nod.png", "rest.png"]
+    with pytest.raises(HeadposeError, match="outside the clip"):
+        animation.still([Partner(rest, "rest")], None, 5.0, tmp_path / "late.png")
+    with pytest.raises(HeadposeError, match="png"):
+        animation.still([Partner(rest, "rest")], None, 0.1, tmp_path / "still.jpg")
+
+
+def test_video_html_embeds_the_file(tmp_path):
+    p = tmp_path / "v.mp4"
+    p.write_bytes(b"\x00\x00\x00\x18ftypmp42")
+    html = animation.video_html(p)
+    assert html.startswith("<video") and "data:video/mp4;base64,AAAAGGZ0eXBtcDQy" in html
