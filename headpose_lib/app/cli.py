@@ -9,6 +9,7 @@ from pathlib import Path
 
 from headpose_lib.core.conventions import FPS
 from headpose_lib.core.errors import HeadposeError
+from headpose_lib.core.paths import from_cwd
 
 
 def _generate(args) -> None:
@@ -85,11 +86,11 @@ def build_parser() -> argparse.ArgumentParser:
     g = corpus.add_parser("generate", help="generate the synthetic two-actor dyadic corpus")
     g.add_argument("--profile", default="quick", help="quick (CI size, about 30 minutes of speech) or paper (3600 utterances)")
     g.add_argument("--seed", type=int, default=0, help="every random choice flows from this seed")
-    g.add_argument("--out", type=Path, required=True, help="corpus folder to write")
+    g.add_argument("--out", type=from_cwd, required=True, help="corpus folder to write")
     g.add_argument("--overwrite", action="store_true", help="replace a corpus already in --out")
     g.set_defaults(func=_generate)
     p = corpus.add_parser("prepare", help="recover rigid rotation, remove failed reconstructions, normalise")
-    p.add_argument("dir", type=Path, help="corpus folder")
+    p.add_argument("dir", type=from_cwd, help="corpus folder")
     p.add_argument("--z-threshold", type=float, default=15.0, help="robust z-score above which a track is an outlier")
     p.add_argument("--force", action="store_true", help="prepare again even if derived/prepared is current")
     p.set_defaults(func=_prepare)
@@ -115,7 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="train a model on the corpus of HEADPOSE_CORPUS with the paper's protocol")
     tr.add_argument("family", choices=("blstm", "prior_motion", "cvae"), help="which model (sections 4.1, 4.2, 4.3)")
     tr.add_argument("setup", help="speaker_A, speaker_B, listener_A, listener_B, speaker_AB or listener_AB")
-    tr.add_argument("--corpus", type=Path, help="corpus folder (default: HEADPOSE_CORPUS, else data/synthetic)")
+    tr.add_argument("--corpus", type=from_cwd, help="corpus folder (default: HEADPOSE_CORPUS, else data/synthetic)")
     tr.add_argument("--n-steps", type=int, default=64, help="window length n, 29..129 (paper: 129)")
     tr.add_argument("--span-k", type=int, default=9, help="frames predicted per step, BLSTM and CVAE (paper: 9)")
     tr.add_argument("--hop", type=int, default=8, help="stride between training windows")
@@ -128,7 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.set_defaults(func=_train)
 
     mo = sub.add_parser("models", help="list the trained checkpoints of a corpus")
-    mo.add_argument("--corpus", type=Path, help="corpus folder (default: HEADPOSE_CORPUS, else data/synthetic)")
+    mo.add_argument("--corpus", type=from_cwd, help="corpus folder (default: HEADPOSE_CORPUS, else data/synthetic)")
     mo.set_defaults(func=_models)
     return ap
 

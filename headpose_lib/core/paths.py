@@ -10,8 +10,17 @@ DEFAULT_CORPUS = REPO_ROOT / "data" / "synthetic"
 ENV_VAR = "HEADPOSE_CORPUS"
 
 
+def from_cwd(path: str | os.PathLike) -> Path:
+    """A path given on the command line, taken from the current directory as any command-line tool does."""
+    return Path(path).expanduser().absolute()
+
+
 def corpus_dir(path: str | os.PathLike | None = None) -> Path:
-    """The corpus folder: `path`, else $HEADPOSE_CORPUS, else data/synthetic (relative paths from the repo root)."""
+    """The corpus folder: `path`, else $HEADPOSE_CORPUS, else data/synthetic (relative paths from the repo root).
+
+    This is the setting's meaning, which the notebooks rely on (nbval runs them in notebooks/); the command line
+    turns its own arguments into absolute paths from the current directory first (`from_cwd`).
+    """
     raw = path if path is not None else os.environ.get(ENV_VAR) or DEFAULT_CORPUS
     p = Path(raw).expanduser()
     return (p if p.is_absolute() else REPO_ROOT / p).resolve()

@@ -15,7 +15,14 @@ Head pose, one file per actor, with timestamps on the audio's clock (0 s = the f
   right is -Ry in OpenFace and +yaw here.
 - plain CSV (`pose_format="csv"`): columns `time,x,y,z`, seconds and degrees already in headpose's
   convention (nod x: + tips the face down; yaw y: + turns the face towards the camera's right; roll z:
-  + tilts the top of the head towards the camera's left). An empty or NaN angle marks an invalid frame.
+  + tilts the top of the head towards the camera's left). An empty or NaN angle marks an invalid frame. It is
+  the format `headpose predict` writes (`app/export.py`); a `sample` column is accepted when it holds one sample.
+- axis-angle (`pose_format="rotvec"`, FLAME-style trackers such as DECA and EMOCA and the datasets built on
+  them): a CSV `time,rx,ry,rz`, or an `.npz` whose array `pose_array` (default "pose") is (T, >= 3) with the
+  global head rotation in its first three columns and frame t at t / `pose_fps` s. The rotation vector
+  r (radians) is in the camera frame x right, y up, z towards the camera with r = 0 a frontal face, which is
+  headpose's frame, so R = exp([r]x) (Rodrigues) is already our matrix and `rotation.matrix_to_euler` gives
+  (nod x, yaw y, roll z). A row with an empty or NaN value is invalid.
 
 Resampling: the track is converted to headpose angles at its own frame rate (the mean step of its
 timestamps, gaps left out), then linearly interpolated at the frames k * 1001 / 60000 s. Invalid stretches
@@ -23,16 +30,22 @@ are masked, never invented: a frame is invalid when an interpolation neighbour (
 with a non-zero weight) is invalid, when its two neighbours are more than `max_gap_frames` (2) source frame
 steps apart (so one dropped frame is bridged, two are not; half a step of tolerance absorbs timestamp
 rounding), or when it lies outside the track. Invalid frames hold 0 in pose_<actor>.npy and False in
-valid_<actor>.npy. The session ends with the shortest of the two tracks and the two audio files.
+valid_<actor>.npy. The session ends with the shortest of the tracks and the two audio files.
 
-Audio: one WAV/FLAC (anything soundfile reads) per actor, at any rate; one channel is picked (or the mean of
-all) and written as 16 kHz mono PCM16 audio_<actor>.wav (`headpose_lib.corpus.audio`).
+One tracked partner: pose files are optional per actor, at least one is needed. An actor without one gets no
+pose_<actor>.npy: it has no track, and preparation uses the session's utterances only in the roles of the
+tracked actor (a speaker model needs the speaker's head, a listener model the listener's).
+
+Audio: one WAV/FLAC (anything soundfile reads) per actor, both at one rate (any rate: the two channels of a
+conversation share a recorder's clock); one channel is picked (or the mean of all) and written as 16 kHz mono
+PCM16 audio_<actor>.wav (`headpose_lib.corpus.audio`). A silent channel (peak below -80 dBFS) is refused.
 
 Utterances: a CSV `speaker,start_s,end_s` or an RTTM file (`SPEAKER <file> <chan> <start> <dur> <NA> <NA>
 <name> ...`; other line types are skipped). Speaker names are mapped to actors by `speaker_names`
 ({name: "A" | "B"}; names that already are A or B need no mapping). Times become frames by rounding
 (start inclusive, end exclusive), utterances are clipped to the session, and those under 1 s (59.94
-frames, so fewer than 60) or entirely outside it are dropped and counted.
+frames, so fewer than 60) or entirely outside it are dropped and counted. Without a turns file, turns come
+from voice activity on each actor's own channel (`headpose_lib.corpus.turns`). corpus.json records which.
 
 A new corpus is built in a temporary folder beside `out_dir` and renamed at the end; a session added to an
 existing (imported) corpus is built in a temporary folder inside it, renamed into place, and corpus.json is
@@ -57,11 +70,14 @@ from headpose_lib.core.atomic import save_npy, write_text
 from headpose_lib.core.conventions import ACTORS, FPS, FRAME_TIME, SAMPLE_RATE, n_frames_for
 from headpose_lib.core.errors import HeadposeError
 from headpose_lib.core.rotation import euler_to_matrix, matrix_to_euler
+from headpose_lib.corpus.turns import OVERLAP_MODES, VadConfig, detect_turns
 
 MIN_UTTERANCE_FRAMES = math.ceil(FPS)  # 60 frames: the shortest utterance of at least 1 s
 MIN_CONFIDENCE = 0.8
 MAX_GAP_FRAMES = 2.0
-POSE_FORMATS = ("openface", "csv")
+POSE_FORMATS = ("openface", "csv", "rotvec")
+POSE_ARRAY = "pose"  # the array of a rotvec .npz (DECA and EMOCA call the FLAME pose parameters "pose")
+SILENT_PEAK = 1e-4   # -80 dBFS: a channel whose peak is below this holds no speech
 OPENFACE_COLUMNS = ("timestamp", "success", "confidence", "pose_Rx", "pose_Ry", "pose_Rz")
 SESSION_ID = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
@@ -94,14 +110,18 @@ class ImportReport:
     n_clipped: int = 0      # utterances cut at the session's start or end
     source_fps: dict = field(default_factory=dict)      # actor -> frame rate of the pose file
     invalid_frames: dict = field(default_factory=dict)  # actor -> invalid frames after resampling
+    turns: str = "file"     # where the utterances came from: "file" or "voice activity"
 
     def lines(self) -> list[str]:
         """A short human-readable summary."""
         out = [(f"imported session {self.session_id} into {self.out_dir}: {self.n_frames} frames "
-                f"({self.n_frames * FRAME_TIME:.1f} s), {self.n_utterances} utterances")]
+                f"({self.n_frames * FRAME_TIME:.1f} s), {self.n_utterances} utterances from the {self.turns}")]
         out.append(f"dropped {self.n_short} utterance(s) under 1 s and {self.n_outside} outside the session; "
                    f"clipped {self.n_clipped}")
         for a in ACTORS:
+            if a not in self.source_fps:
+                out.append(f"actor {a}: no pose file, no head track (only the roles of the other actor are used)")
+                continue
             out.append(f"actor {a}: pose at {self.source_fps[a]:.2f} fps, {self.invalid_frames[a]} invalid frames "
                        f"({100 * self.invalid_frames[a] / max(self.n_frames, 1):.1f} %)")
         return out
@@ -150,9 +170,12 @@ def _checked_times(path: Path, times: np.ndarray) -> np.ndarray:
     bad = ~np.isfinite(times)
     if bad.any():
         raise HeadposeError(path, f"line {int(np.argmax(bad)) + 2}: timestamp is not a number")
-    back = np.diff(times) <= 0
-    if back.any():
-        raise HeadposeError(path, f"line {int(np.argmax(back)) + 3}: timestamps must increase")
+    step = np.diff(times)
+    if (step <= 0).any():
+        k = int(np.argmax(step <= 0))
+        how = "repeats" if step[k] == 0 else "goes backwards"
+        raise HeadposeError(path, f"line {k + 3}: timestamp {times[k + 1]:g} {how} (after {times[k]:g}): "
+                                  "timestamps must increase")
     return times
 
 
@@ -173,28 +196,85 @@ def read_openface(path: str | os.PathLike, min_confidence: float = MIN_CONFIDENC
     return PoseTrack(times, angles, valid)
 
 
+def _one_sample(path: Path, header: list[str], rows: list[list[str]]) -> None:
+    """Refuse a CSV whose `sample` column holds several samples (a prediction of several CVAE draws)."""
+    names = [c.strip() for c in header]
+    if "sample" in names:
+        samples = {r[names.index("sample")].strip() for r in rows if len(r) > names.index("sample")}
+        if len(samples) > 1:
+            raise HeadposeError(path, f"holds {len(samples)} samples (column sample): give one sample per file")
+
+
 def read_pose_csv(path: str | os.PathLike) -> PoseTrack:
     """A plain CSV time,x,y,z (seconds, degrees in headpose's convention) as a PoseTrack."""
     path = Path(path)
     header, rows = _read_rows(path)
+    _one_sample(path, header, rows)
     x = _numbers(path, header, rows, ("time", "x", "y", "z"))  # (N, 4)
     times = _checked_times(path, x[:, 0])
     valid = np.isfinite(x[:, 1:]).all(axis=1)
     return PoseTrack(times, np.where(valid[:, None], x[:, 1:], 0.0), valid)
 
 
-def read_pose(path: str | os.PathLike, pose_format: str, min_confidence: float = MIN_CONFIDENCE) -> PoseTrack:
+def rotvec_to_headpose(rotvec: np.ndarray) -> np.ndarray:
+    """Axis-angle rotation vectors (N, 3) in radians (x right, y up, z to the camera) as our angles (N, 3) degrees."""
+    r = np.asarray(rotvec, dtype=np.float64)  # (N, 3)
+    theta = np.linalg.norm(r, axis=1)  # (N,) angle
+    k = r / np.where(theta > 0, theta, 1.0)[:, None]  # (N, 3) unit axis (any axis for theta = 0)
+    cross = np.zeros((len(r), 3, 3))  # (N, 3, 3) [k]x
+    cross[:, 0, 1], cross[:, 0, 2], cross[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    cross = cross - cross.transpose(0, 2, 1)
+    s, c = np.sin(theta)[:, None, None], np.cos(theta)[:, None, None]
+    m = np.eye(3) + s * cross + (1 - c) * (cross @ cross)  # Rodrigues: R = I + sin(t) K + (1 - cos(t)) K^2
+    return matrix_to_euler(m)  # (N, 3)
+
+
+def read_rotvec(path: str | os.PathLike, pose_fps: float | None = None, pose_array: str = POSE_ARRAY) -> PoseTrack:
+    """Axis-angle head rotation (CSV time,rx,ry,rz, or an .npz array (T, >= 3) at pose_fps) as a PoseTrack."""
+    path = Path(path)
+    if path.suffix.lower() == ".npz":
+        if not path.is_file():
+            raise HeadposeError(path, "file is missing")
+        if not pose_fps or pose_fps <= 0:
+            raise HeadposeError(path, "an .npz pose file has no timestamps: give its frame rate (pose_fps, --pose-fps)")
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                if pose_array not in data.files:
+                    raise HeadposeError(path, f"no array {pose_array!r} (arrays: {', '.join(data.files) or 'none'}; "
+                                              "choose one with --pose-array)")
+                x = np.asarray(data[pose_array])
+        except HeadposeError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - zip and npy readers raise several types for broken files
+            raise HeadposeError(path, f"cannot read: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from None
+        if x.ndim != 2 or x.shape[1] < 3 or len(x) < 2 or not np.issubdtype(x.dtype, np.number):
+            raise HeadposeError(path, f"array {pose_array!r} has shape {x.shape} and dtype {x.dtype}, "
+                                      "expected numbers (T, >= 3) with T >= 2")
+        times, rv = np.arange(len(x)) / float(pose_fps), x[:, :3].astype(np.float64)  # (T,), (T, 3)
+    else:
+        header, rows = _read_rows(path)
+        x = _numbers(path, header, rows, ("time", "rx", "ry", "rz"))  # (N, 4)
+        times, rv = _checked_times(path, x[:, 0]), x[:, 1:]
+    valid = np.isfinite(rv).all(axis=1)
+    angles = np.where(valid[:, None], rotvec_to_headpose(np.where(valid[:, None], rv, 0.0)), 0.0)  # (N, 3)
+    return PoseTrack(times, angles, valid)
+
+
+def read_pose(path: str | os.PathLike, pose_format: str, min_confidence: float = MIN_CONFIDENCE,
+              pose_fps: float | None = None, pose_array: str = POSE_ARRAY) -> PoseTrack:
     """A pose file in one of POSE_FORMATS."""
     if pose_format == "openface":
         return read_openface(path, min_confidence)
     if pose_format == "csv":
         return read_pose_csv(path)
+    if pose_format == "rotvec":
+        return read_rotvec(path, pose_fps, pose_array)
     raise HeadposeError(path, f"unknown pose format {pose_format!r}: choose from {', '.join(POSE_FORMATS)}")
 
 
 def pose_frames(track: PoseTrack) -> int:
     """Motion frames k with k * 1001 / 60000 s no later than the track's last timestamp."""
-    return math.floor(float(track.times[-1]) / FRAME_TIME + 1e-9) + 1
+    return math.floor(float(track.times[-1]) / FRAME_TIME + 1e-4) + 1  # 1e-4 frames: timestamps written to 1 us
 
 
 def resample_pose(track: PoseTrack, n_frames: int, max_gap_frames: float = MAX_GAP_FRAMES) -> tuple[np.ndarray, np.ndarray]:
@@ -204,7 +284,7 @@ def resample_pose(track: PoseTrack, n_frames: int, max_gap_frames: float = MAX_G
     i = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, n - 2)  # (n_frames,) left neighbour
     gap = ts[i + 1] - ts[i]
     w = np.clip((t - ts[i]) / gap, 0.0, 1.0)  # (n_frames,) weight of the right neighbour
-    eps = 1e-6 * track.step
+    eps = 1e-4 * FRAME_TIME  # as in pose_frames
     inside = (t >= ts[0] - eps) & (t <= ts[-1] + eps)
     uses_left, uses_right = w < 1.0, w > 0.0
     gap_ok = (gap <= (max_gap_frames + 0.5) * track.step) | ~(uses_left & uses_right)  # half a step of jitter
@@ -331,45 +411,101 @@ def _existing_meta(out: Path, session_id: str, overwrite: bool) -> dict | None:
     return meta
 
 
-def import_session(out_dir: str | os.PathLike, session_id: str, pose: dict, audio: dict, utterances: str | os.PathLike,
-                   pose_format: str = "openface", speaker_names: dict | None = None,
-                   min_confidence: float = MIN_CONFIDENCE, audio_channel: int | str | dict = "mean",
-                   max_gap_frames: float = MAX_GAP_FRAMES, name: str | None = None,
-                   overwrite: bool = False) -> ImportReport:
-    """Import one conversation (pose and audio files by actor, a turns file) as a session of the corpus in out_dir."""
-    from headpose_lib.corpus.audio import load_audio, write_wav
-    from headpose_lib.corpus.load import FORMAT, N_LANDMARKS, VERSION, write_utterances
+def _read_audio(audio: dict, audio_channel) -> dict:
+    """Each actor's channel at 16 kHz, refusing files of different rates and silent channels."""
+    import soundfile as sf
+    from headpose_lib.corpus.audio import load_audio
+    rates = {}
+    for a in ACTORS:
+        try:
+            rates[a] = sf.info(str(audio[a])).samplerate
+        except Exception:  # noqa: BLE001 - load_audio below names the unreadable file
+            rates[a] = None
+    sound = {a: load_audio(audio[a], channel=_channel(audio_channel, a)) for a in ACTORS}  # (n_samples,) 16 kHz
+    if None not in rates.values() and rates["A"] != rates["B"]:
+        raise HeadposeError(audio["B"], f"audio at {rates['B']} Hz, but {Path(audio['A']).name} of actor A is at "
+                                        f"{rates['A']} Hz: the two channels of a conversation must share one rate")
+    for a in ACTORS:
+        peak = float(np.abs(sound[a]).max())
+        if peak < SILENT_PEAK:
+            raise HeadposeError(audio[a], f"channel {_channel(audio_channel, a)} of actor {a} is empty "
+                                          f"(peak {20 * np.log10(max(peak, 1e-12)):.0f} dBFS): no speech to read")
+    return sound
 
-    out = Path(out_dir)
+
+def import_session(out_dir: str | os.PathLike, session_id: str, pose: dict, audio: dict,
+                   utterances: str | os.PathLike | None = None, pose_format: str = "openface",
+                   speaker_names: dict | None = None, min_confidence: float = MIN_CONFIDENCE,
+                   audio_channel: int | str | dict = "mean", max_gap_frames: float = MAX_GAP_FRAMES,
+                   name: str | None = None, overwrite: bool = False, pose_fps: float | None = None,
+                   pose_array: str = POSE_ARRAY, vad: VadConfig = VadConfig()) -> ImportReport:
+    """Import one conversation (pose of one or both actors, audio of both, turns or none) as a session in out_dir."""
+    from headpose_lib.corpus.audio import write_wav
+    from headpose_lib.corpus.load import FORMAT, N_LANDMARKS, VERSION, Utterance, write_utterances
+
+    out = Path(out_dir).expanduser().absolute()  # a folder given relative is taken from the current directory
     if not SESSION_ID.match(session_id):
         raise HeadposeError(None, f"session id {session_id!r} must be letters, digits, '_', '-' or '.'")
-    for what, files in (("pose", pose), ("audio", audio)):
-        if set(files) != set(ACTORS):
-            raise HeadposeError(None, f"{what} needs one file for each actor A and B, got {sorted(files)}")
+    pose = {a: f for a, f in pose.items() if f is not None}
+    if not pose or not set(pose) <= set(ACTORS):
+        raise HeadposeError(None, f"pose needs a file for actor A, B or both, got {sorted(pose)}")
+    audio = {a: f for a, f in audio.items() if f is not None}
+    if set(audio) != set(ACTORS):
+        raise HeadposeError(None, f"audio needs one file for each actor A and B, got {sorted(audio)}")
+    if utterances is None and vad.min_turn_s < MIN_UTTERANCE_FRAMES * FRAME_TIME - 1e-9:
+        raise HeadposeError(None, f"minimum turn length {vad.min_turn_s:g} s is under the corpus's shortest utterance (1 s)")
+    if vad.overlap not in OVERLAP_MODES:
+        raise HeadposeError(None, f"overlap must be one of {', '.join(OVERLAP_MODES)}, got {vad.overlap!r}")
     meta = _existing_meta(out, session_id, overwrite)
-    tracks = {a: read_pose(pose[a], pose_format, min_confidence) for a in ACTORS}
-    sound = {a: load_audio(audio[a], channel=_channel(audio_channel, a)) for a in ACTORS}  # (n_samples,) 16 kHz
-    n_frames = min([pose_frames(tracks[a]) for a in ACTORS] + [n_frames_for(len(sound[a])) for a in ACTORS])
+    tracks = {a: read_pose(pose[a], pose_format, min_confidence, pose_fps, pose_array) for a in sorted(pose)}
+    for a, tr in tracks.items():
+        if tr.times[-1] - max(tr.times[0], 0.0) < MIN_UTTERANCE_FRAMES * FRAME_TIME:
+            raise HeadposeError(pose[a], f"covers {max(tr.times[0], 0.0):.2f} s to {tr.times[-1]:.2f} s of the audio's "
+                                         "clock, less than one utterance (1 s)")
+    sound = _read_audio(audio, audio_channel)
+    ends = {pose[a]: pose_frames(tracks[a]) for a in tracks} | {audio[a]: n_frames_for(len(sound[a])) for a in ACTORS}
+    shortest = min(ends, key=ends.get)
+    n_frames = ends[shortest]
     if n_frames < MIN_UTTERANCE_FRAMES:
-        raise HeadposeError(None, f"session {session_id} would be {n_frames} frames long: the pose and audio files "
-                                  "must overlap for at least 1 s")
-    resampled = {a: resample_pose(tracks[a], n_frames, max_gap_frames) for a in ACTORS}
-    utts, n_short, n_outside, n_clipped = turns_to_utterances(read_turns(utterances, speaker_names), session_id, n_frames)
-    if not utts:
-        raise HeadposeError(utterances, f"no utterance of at least 1 s lies within the session's {n_frames} frames")
+        raise HeadposeError(shortest, f"ends after {n_frames} frames ({n_frames * FRAME_TIME:.2f} s): "
+                                      "the pose and audio files must overlap for at least 1 s")
+    resampled = {a: resample_pose(tracks[a], n_frames, max_gap_frames) for a in tracks}
+    if utterances is not None:
+        turns_from = "file"
+        utts, n_short, n_outside, n_clipped = turns_to_utterances(read_turns(utterances, speaker_names), session_id, n_frames)
+        if not utts:
+            raise HeadposeError(utterances, f"no utterance of at least 1 s lies within the session's {n_frames} frames "
+                                            f"(the session ends with {Path(shortest).name})")
+    else:
+        turns_from, n_short, n_outside, n_clipped = "voice activity", 0, 0, 0
+        found, _ = detect_turns({a: sound[a] for a in ACTORS}, n_frames, vad)
+        utts = [Utterance(f"{session_id}_u{k:03d}", session_id, a, s, e) for k, (a, s, e) in enumerate(found)]
+        if not utts:
+            raise HeadposeError(audio["A"], f"voice activity found no turn of at least {vad.min_turn_s:g} s in this "
+                                            f"channel or in {Path(audio['B']).name} (lower --vad-on-db?)")
+    for a in tracks:
+        if not any(resampled[a][1][u.start_frame:u.end_frame].all() for u in utts):
+            raise HeadposeError(pose[a], f"covers no whole utterance with valid frames (of {len(utts)} utterances "
+                                         f"in the session's {n_frames * FRAME_TIME:.1f} s)")
 
     def write_session(folder: Path) -> None:
         """The session's files into `folder`."""
         folder.mkdir(parents=True, exist_ok=True)
         for a in ACTORS:
-            save_npy(folder / f"pose_{a}.npy", resampled[a][0])   # (n_frames, 3) float32, 0 where invalid
-            save_npy(folder / f"valid_{a}.npy", resampled[a][1])  # (n_frames,) bool
+            if a in resampled:
+                save_npy(folder / f"pose_{a}.npy", resampled[a][0])   # (n_frames, 3) float32, 0 where invalid
+                save_npy(folder / f"valid_{a}.npy", resampled[a][1])  # (n_frames,) bool
             write_wav(folder / f"audio_{a}.wav", sound[a])
         write_utterances(folder / "utterances.csv", utts)
 
     source = {"pose_format": pose_format, "min_confidence": min_confidence,
-              **{f"pose_{a}": Path(pose[a]).name for a in ACTORS}, **{f"audio_{a}": Path(audio[a]).name for a in ACTORS},
-              "utterances": Path(utterances).name}
+              **{f"pose_{a}": Path(pose[a]).name if a in pose else None for a in ACTORS},
+              **{f"audio_{a}": Path(audio[a]).name for a in ACTORS},
+              "utterances": Path(utterances).name if utterances is not None else None, "turns": turns_from}
+    if pose_format == "rotvec" and pose_fps:
+        source["pose_fps"], source["pose_array"] = pose_fps, pose_array
+    if utterances is None:
+        source["voice_activity"] = vad.record()
     entry = {"id": session_id, "n_frames": n_frames, "source": source}
     if meta is None:  # a new corpus: build all of it beside out_dir, then rename
         tmp = _new_folder(out.parent, f".{out.name}.import-")
@@ -404,8 +540,8 @@ def import_session(out_dir: str | os.PathLike, session_id: str, pose: dict, audi
             if old is not None:
                 shutil.rmtree(old, ignore_errors=True)
     return ImportReport(out.resolve(), session_id, n_frames, len(utts), n_short, n_outside, n_clipped,
-                        source_fps={a: 1.0 / tracks[a].step for a in ACTORS},
-                        invalid_frames={a: int((~resampled[a][1]).sum()) for a in ACTORS})
+                        source_fps={a: 1.0 / tracks[a].step for a in tracks},
+                        invalid_frames={a: int((~resampled[a][1]).sum()) for a in tracks}, turns=turns_from)
 
 
 def _speaker_pair(text: str) -> tuple[str, str]:
@@ -423,38 +559,64 @@ def _channel_arg(text: str):
 
 def _run_import(args) -> None:
     """headpose corpus import"""
+    if args.pose_a is None and args.pose_b is None:
+        raise HeadposeError(None, "give the head pose of at least one actor (--pose-a, --pose-b or both)")
+    vad = VadConfig(on_db=args.vad_on_db, off_db=args.vad_off_db, gap_s=args.gap_s, min_turn_s=args.min_turn_s,
+                    overlap=args.overlap)
     report = import_session(
         args.out, args.session, pose={"A": args.pose_a, "B": args.pose_b}, audio={"A": args.audio_a, "B": args.audio_b},
         utterances=args.utterances, pose_format=args.pose_format, speaker_names=dict(args.speaker) or None,
         min_confidence=args.min_confidence, audio_channel={"A": args.channel_a, "B": args.channel_b},
-        max_gap_frames=args.max_gap_frames, name=args.name, overwrite=args.overwrite)
+        max_gap_frames=args.max_gap_frames, name=args.name, overwrite=args.overwrite, pose_fps=args.pose_fps,
+        pose_array=args.pose_array, vad=vad)
     print("\n".join(report.lines()))
 
 
 def add_import_parser(corpus_subparsers) -> None:
     """Register `headpose corpus import` on the `headpose corpus` subparsers."""
+    from headpose_lib.core.paths import from_cwd
+    d = VadConfig()
     p = corpus_subparsers.add_parser(
         "import", help="add one recorded conversation (head pose, audio, turns) as a session of a real corpus",
-        description="Build a corpus session from real recordings: head pose per actor (OpenFace 2.0 CSV or "
-                    "time,x,y,z degrees), one audio file per actor and the utterance turns (CSV or RTTM). Run it "
-                    "once per conversation with the same --out to build a corpus of several sessions.")
-    p.add_argument("--out", type=Path, required=True, help="corpus folder: new or empty, or an imported corpus to add to")
+        description="Build a corpus session from real recordings: head pose of one or both actors (OpenFace 2.0 CSV, "
+                    "time,x,y,z degrees, or axis-angle), one audio file per actor and the utterance turns (CSV or "
+                    "RTTM; without them, turns come from voice activity on each actor's channel). Run it once per "
+                    "conversation with the same --out to build a corpus of several sessions. Relative paths are "
+                    "taken from the current directory.")
+    p.add_argument("--out", type=from_cwd, required=True, help="corpus folder: new or empty, or an imported corpus to add to")
     p.add_argument("--session", required=True, help="session id, e.g. s000 (letters, digits, '_', '-', '.')")
-    p.add_argument("--pose-a", type=Path, required=True, help="head pose file of actor A")
-    p.add_argument("--pose-b", type=Path, required=True, help="head pose file of actor B")
+    p.add_argument("--pose-a", type=from_cwd, help="head pose file of actor A (leave out if A is not tracked)")
+    p.add_argument("--pose-b", type=from_cwd, help="head pose file of actor B (leave out if B is not tracked)")
     p.add_argument("--pose-format", choices=POSE_FORMATS, default="openface",
                    help="openface: OpenFace 2.0 CSV (pose_R* radians, camera frame); csv: time,x,y,z degrees in "
-                        "headpose's convention (default: openface)")
-    p.add_argument("--audio-a", type=Path, required=True, help="audio of actor A (WAV, FLAC, any rate)")
-    p.add_argument("--audio-b", type=Path, required=True, help="audio of actor B (WAV, FLAC, any rate)")
+                        "headpose's convention (what headpose predict writes); rotvec: axis-angle radians, x right, "
+                        "y up, z to the camera, as a CSV time,rx,ry,rz or an .npz with --pose-fps (default: openface)")
+    p.add_argument("--pose-fps", type=float, help="frame rate of an .npz rotvec pose file (it has no timestamps)")
+    p.add_argument("--pose-array", default=POSE_ARRAY,
+                   help=f"array of an .npz rotvec pose file, (T, >= 3), the first 3 columns used (default {POSE_ARRAY})")
+    p.add_argument("--audio-a", type=from_cwd, required=True, help="audio of actor A (WAV, FLAC, any rate)")
+    p.add_argument("--audio-b", type=from_cwd, required=True, help="audio of actor B (WAV, FLAC, the same rate as A)")
     p.add_argument("--channel-a", type=_channel_arg, default="mean",
                    help="channel of actor A's audio file: an index from 0, or 'mean' to mix all (default)")
     p.add_argument("--channel-b", type=_channel_arg, default="mean",
                    help="channel of actor B's audio file: an index from 0, or 'mean' to mix all (default)")
-    p.add_argument("--utterances", type=Path, required=True,
-                   help="turns: .csv with speaker,start_s,end_s or .rttm (SPEAKER lines)")
+    p.add_argument("--utterances", type=from_cwd,
+                   help="turns: .csv with speaker,start_s,end_s or .rttm (SPEAKER lines); without it, turns come "
+                        "from voice activity on each actor's own channel")
     p.add_argument("--speaker", type=_speaker_pair, action="append", default=[], metavar="NAME=ACTOR",
                    help="map a speaker name of the turns file to actor A or B (repeat; names A and B need none)")
+    p.add_argument("--vad-on-db", type=float, default=d.on_db,
+                   help=f"voice activity: a turn starts this many dB above the channel's noise floor (default {d.on_db:g})")
+    p.add_argument("--vad-off-db", type=float, default=d.off_db,
+                   help=f"voice activity: and lasts while the energy stays this far above it (default {d.off_db:g})")
+    p.add_argument("--gap-s", type=float, default=d.gap_s,
+                   help=f"voice activity: pauses shorter than this inside a turn are closed (default {d.gap_s:g} s)")
+    p.add_argument("--min-turn-s", type=float, default=d.min_turn_s,
+                   help=f"voice activity: shorter turns are dropped (default {d.min_turn_s:g} s, at least 1 s)")
+    p.add_argument("--overlap", choices=OVERLAP_MODES, default=d.overlap,
+                   help="voice activity where both channels are active: louder gives the frame to the channel "
+                        "further above its noise floor (removes crosstalk), keep keeps both as overlapping talk "
+                        f"(default {d.overlap})")
     p.add_argument("--min-confidence", type=float, default=MIN_CONFIDENCE,
                    help=f"OpenFace frames below this confidence are invalid (default {MIN_CONFIDENCE})")
     p.add_argument("--max-gap-frames", type=float, default=MAX_GAP_FRAMES,

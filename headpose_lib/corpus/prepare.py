@@ -7,10 +7,15 @@
    rotation, delta 1 and delta 2 (`stats.py`); a track whose statistics are far outside those of the
    actor's other tracks (robust z-score above `z_threshold` on any of them) is a failed reconstruction,
    and its utterance is removed.
-   Before that, an utterance with a frame that the tracker marked invalid (valid_<actor>.npy, either
-   actor) is removed, and its tracks take no part in the statistics.
+   Before that, each utterance is judged per role: the speaker role needs the speaker's track present and
+   every frame valid (valid_<actor>.npy), the listener role the listener's. An utterance is dropped only for
+   the roles it cannot serve (with one tracked partner, every utterance serves one role), and the tracks it
+   cannot serve take no part in the statistics. A failed reconstruction removes the whole utterance.
 3. Normalise each axis to zero mean and unit standard deviation over all kept tracks (one global mean and
    std per axis), and save the statistics with the prepared corpus.
+
+The `kept` column of derived/prepared/utterances.csv says which roles an utterance serves: 1 (both), 0 (none),
+or `speaker` / `listener` (that role only).
 
 Everything is written to a temporary folder that replaces derived/prepared/ only when complete.
 """
@@ -28,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from headpose_lib.core.atomic import save_npy, write_text
+from headpose_lib.core.atomic import replace_folder, save_npy, write_text
 from headpose_lib.core.conventions import ACTORS
 from headpose_lib.core.errors import HeadposeError
 from headpose_lib.core.paths import prepared_dir
@@ -40,6 +45,7 @@ PREPARED_VERSION = 3  # 3: utterances with invalid tracking frames (valid_<actor
 SAMPLE_FRAMES = 20000  # frames per actor used to choose points and the reference shape
 # Failed reconstructions are gross (robust z-scores in the tens to hundreds); natural motion reaches about 10.
 Z_THRESHOLD = 15.0
+ROLES = ("speaker", "listener")
 
 
 @dataclass
@@ -52,11 +58,19 @@ class Prepared:
     table: list[dict]  # per utterance: utt_id, session, speaker, start_frame, end_frame, kept, max_z, reason
 
     _poses: dict = field(default_factory=dict, repr=False)  # (session, actor) -> degrees, loaded once
+    _kept: dict = field(default_factory=dict, repr=False)   # utt_id -> the kept column
+
+    def has_track(self, session: str, actor: str) -> bool:
+        """Whether the actor has a head track in the session (an untracked partner has none)."""
+        return (self.root / f"pose_{session}_{actor}.npy").is_file()
 
     def pose(self, session: str, actor: str, normalised: bool = True) -> np.ndarray:
         """Rotation of a whole session (n_frames, 3), normalised or in degrees (read from disk once)."""
         key = (session, actor)
         if key not in self._poses:
+            if not self.has_track(session, actor):
+                raise HeadposeError(self.root / f"pose_{session}_{actor}.npy",
+                                    f"actor {actor} has no head track in session {session}")
             x = np.load(self.root / f"pose_{session}_{actor}.npy")
             x.setflags(write=False)
             self._poses[key] = x
@@ -71,10 +85,22 @@ class Prepared:
         points = json.loads((self.root / "prepared.json").read_text())["points"][actor]
         return np.load(path), np.asarray(points)
 
-    def utterances(self, kept: bool = True) -> list[Utterance]:
-        """The utterances (only the kept ones by default)."""
-        return [Utterance(r["utt_id"], r["session"], r["speaker"], int(r["start_frame"]), int(r["end_frame"]))
-                for r in self.table if (r["kept"] == "1") or not kept]
+    def roles(self, utt: Utterance) -> tuple[str, ...]:
+        """The roles an utterance serves: ("speaker", "listener"), one of them, or () when it was removed."""
+        if not self._kept:
+            self._kept.update({r["utt_id"]: r["kept"] for r in self.table})
+        k = self._kept.get(utt.utt_id, "0")
+        return ROLES if k == "1" else (k,) if k in ROLES else ()
+
+    def usable(self, utt: Utterance, role: str) -> bool:
+        """Whether the utterance's track of this role (the speaker's or the listener's head) was kept."""
+        return role in self.roles(utt)
+
+    def utterances(self, kept: bool = True, role: str | None = None) -> list[Utterance]:
+        """The utterances: kept for some role (default), kept for `role`, or all of them (kept=False)."""
+        out = [Utterance(r["utt_id"], r["session"], r["speaker"], int(r["start_frame"]), int(r["end_frame"]))
+               for r in self.table if r["kept"] != "0" or not kept]
+        return [u for u in out if self.usable(u, role)] if role is not None else out
 
     def track(self, utt: Utterance, role: str, normalised: bool = True) -> np.ndarray:
         """The speaker's or the listener's head track (n_frames, 3) of one utterance."""
@@ -82,23 +108,35 @@ class Prepared:
         return self.pose(utt.session, actor, normalised)[utt.start_frame:utt.end_frame]
 
     def groups(self, normalised: bool = True) -> dict[str, list[np.ndarray]]:
-        """Tracks of kept utterances by group: speaker_A, speaker_B, listener_A, listener_B."""
+        """Tracks of kept utterances by group: speaker_A, speaker_B, listener_A, listener_B (empty without data)."""
         out = {g: [] for g in stats.GROUPS}
         for u in self.utterances():
             for role, actor in (("speaker", u.speaker), ("listener", u.listener)):
-                out[f"{role}_{actor}"].append(self.track(u, role, normalised))
+                if self.usable(u, role):
+                    out[f"{role}_{actor}"].append(self.track(u, role, normalised))
         return out
 
 
 def fingerprint(corpus: Corpus) -> str:
     """A hash of corpus.json, every utterances.csv and valid mask, to tell whether a prepared corpus is current."""
     h = hashlib.sha256((corpus.root / "corpus.json").read_bytes())
+    per_role = False  # where masks or untracked actors exist, the per-role rule (v3 removed whole utterances)
     for s in corpus.sessions:
+        if not (s.folder / "utterances.csv").is_file():
+            raise HeadposeError(s.folder / "utterances.csv", "file is missing")
         h.update((s.folder / "utterances.csv").read_bytes())
         for actor in ACTORS:
             if s.has("valid", actor):
                 h.update(s.path("valid", actor).read_bytes())
+            per_role |= s.has("valid", actor) or not tracked(s, actor)
+    if per_role:
+        h.update(b"per-role")
     return h.hexdigest()[:16]
+
+
+def tracked(session, actor: str) -> bool:
+    """Whether the actor has a head track (landmarks or pose) in the session."""
+    return session.has("landmarks", actor) or session.has("pose", actor)
 
 
 def validate(corpus: Corpus) -> None:
@@ -108,14 +146,14 @@ def validate(corpus: Corpus) -> None:
         for actor in ACTORS:
             s.check_audio(actor)
             s.valid(actor)  # checks valid_<actor>.npy when there is one
-            if not (s.has("landmarks", actor) or s.has("pose", actor)):
-                raise HeadposeError(s.folder, f"actor {actor} has neither landmarks_{actor}.npy nor pose_{actor}.npy")
+        if not any(tracked(s, a) for a in ACTORS):
+            raise HeadposeError(s.folder, "no head track of either actor (landmarks_<actor>.npy or pose_<actor>.npy)")
 
 
 def _actor_rotations(corpus: Corpus, actor: str, sessions) -> dict[str, np.ndarray]:
     """Recovered rotation (n_frames, 3) degrees per session of one actor."""
     with_landmarks = [s for s in sessions if s.has("landmarks", actor)]
-    out = {s.session_id: _checked_pose(s, actor) for s in sessions if not s.has("landmarks", actor)}
+    out = {s.session_id: _checked_pose(s, actor) for s in sessions if not s.has("landmarks", actor) and s.has("pose", actor)}
     if not with_landmarks:
         return out
     per = max(1, SAMPLE_FRAMES // len(with_landmarks))
@@ -149,14 +187,24 @@ def _checked_pose(session, actor: str) -> np.ndarray:
     return x
 
 
-def invalid_frames(corpus: Corpus, utterances: list[Utterance]) -> list[str]:
-    """Per utterance, the count of invalid tracking frames of each actor as a reason ("" when none)."""
-    masks = {(s.session_id, a): s.valid(a) for s in corpus.sessions for a in ACTORS}  # (n_frames,) bool
+def invalid_frames(corpus: Corpus, utterances: list[Utterance]) -> list[dict[str, str]]:
+    """Per utterance and actor, why its track cannot be used ("N invalid frames of A", "no track of A"; "" if it can)."""
+    masks = {(s.session_id, a): s.valid(a) if tracked(s, a) else None for s in corpus.sessions for a in ACTORS}
     out = []
     for u in utterances:
-        n = {a: int((~masks[u.session, a][u.start_frame:u.end_frame]).sum()) for a in ACTORS}
-        out.append("; ".join(f"{k} invalid frames of {a}" for a, k in n.items() if k))
+        why = {}
+        for a in ACTORS:
+            m = masks[u.session, a]  # (n_frames,) bool, None without a track
+            k = 0 if m is None else int((~m[u.start_frame:u.end_frame]).sum())
+            why[a] = f"no track of {a}" if m is None else f"{k} invalid frames of {a}" if k else ""
+        out.append(why)
     return out
+
+
+def role_reasons(corpus: Corpus, utterances: list[Utterance]) -> list[dict[str, str]]:
+    """Per utterance, why each role cannot use it: {"speaker": reason, "listener": reason}, "" where it can."""
+    return [{"speaker": why[u.speaker], "listener": why[u.listener]}
+            for u, why in zip(utterances, invalid_frames(corpus, utterances))]
 
 
 def robust_z(values: np.ndarray) -> np.ndarray:
@@ -173,14 +221,18 @@ def outlier_features(per_track: np.ndarray) -> np.ndarray:
     return np.concatenate([std, ext.reshape(len(per_track), -1)], axis=1)
 
 
-def find_outliers(rotations: dict, utterances: list[Utterance], z_threshold: float):
-    """Flag utterances whose speaker or listener track has abnormal statistics: (flags, reasons, largest z)."""
+def find_outliers(rotations: dict, utterances: list[Utterance], z_threshold: float, roles: list | None = None):
+    """Flag utterances whose speaker or listener track has abnormal statistics: (flags, reasons, largest z).
+
+    roles[i] is the set of roles utterance i serves (default: both); only those tracks are compared.
+    """
     flags = np.zeros(len(utterances), dtype=bool)
     reasons = [""] * len(utterances)
     largest = np.zeros(len(utterances))
     for actor in ACTORS:
         for role in ("speaker", "listener"):  # compare each track with the actor's other tracks in that role
-            idx = [i for i, u in enumerate(utterances) if (u.speaker == actor) == (role == "speaker")]
+            idx = [i for i, u in enumerate(utterances)
+                   if (u.speaker == actor) == (role == "speaker") and (roles is None or role in roles[i])]
             if len(idx) < 3:
                 continue
             tracks = [rotations[actor][utterances[i].session][utterances[i].start_frame:utterances[i].end_frame] for i in idx]
@@ -207,17 +259,24 @@ def prepare(corpus_path=None, z_threshold: float = Z_THRESHOLD, force: bool = Fa
     points = {a: rotations[a].pop("_points", None) for a in ACTORS}
     references = {a: rotations[a].pop("_reference", None) for a in ACTORS}
     utts = corpus.utterances
-    reasons = invalid_frames(corpus, utts)  # removed first: their placeholder frames are not motion
-    ok = [i for i, why in enumerate(reasons) if not why]
-    ok_flags, ok_reasons, ok_largest = find_outliers(rotations, [utts[i] for i in ok], z_threshold)
-    flags, largest = np.array([bool(why) for why in reasons], dtype=bool), np.zeros(len(utts))
+    dropped = role_reasons(corpus, utts)  # judged first: placeholder frames and missing tracks are not motion
+    serves = [tuple(r for r in ROLES if not d[r]) for d in dropped]  # the roles each utterance can serve
+    reasons = ["; ".join(d["speaker" if a == u.speaker else "listener"] for a in ACTORS
+                         if d["speaker" if a == u.speaker else "listener"]) for u, d in zip(utts, dropped)]
+    ok = [i for i, roles in enumerate(serves) if roles]
+    ok_flags, ok_reasons, ok_largest = find_outliers(rotations, [utts[i] for i in ok], z_threshold, [serves[i] for i in ok])
+    flags, largest = np.array([not roles for roles in serves], dtype=bool), np.zeros(len(utts))
     flags[ok], largest[ok] = ok_flags, ok_largest
     for i, why in zip(ok, ok_reasons):
-        reasons[i] = why
-    kept = [u for u, f in zip(utts, flags) if not f]
+        reasons[i] = "; ".join(r for r in (reasons[i], why) if r)
+    column = ["0" if f else "1" if len(roles) == 2 else roles[0] for f, roles in zip(flags, serves)]  # the kept column
+    kept = [u for u, k in zip(utts, column) if k != "0"]
     if not kept:
-        raise HeadposeError(corpus.root, "every utterance was flagged as a failed reconstruction or holds invalid frames")
-    frames = np.concatenate([rotations[a][u.session][u.start_frame:u.end_frame] for u in kept for a in ACTORS])
+        raise HeadposeError(corpus.root, "no utterance is left for any role: every one was flagged as a failed "
+                                         "reconstruction, or its tracks are missing or hold invalid frames")
+    roles_of = {u.utt_id: k for u, k in zip(utts, column)}
+    frames = np.concatenate([rotations[a][u.session][u.start_frame:u.end_frame] for u in kept for a in ACTORS
+                             if roles_of[u.utt_id] in ("1", "speaker" if a == u.speaker else "listener")])
     mean, std = frames.mean(0), frames.std(0)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".prepared-", dir=out.parent))
@@ -233,17 +292,15 @@ def prepare(corpus_path=None, z_threshold: float = Z_THRESHOLD, force: bool = Fa
         with (tmp / "utterances.csv").open("w", newline="") as f:
             w = csv.writer(f, lineterminator="\n")
             w.writerow(["utt_id", "session", "speaker", "start_frame", "end_frame", "kept", "max_z", "reason"])
-            for u, flag, z, why in zip(utts, flags, largest, reasons):
-                w.writerow([u.utt_id, u.session, u.speaker, u.start_frame, u.end_frame, int(not flag), f"{z:.2f}", why])
+            for u, k, z, why in zip(utts, column, largest, reasons):
+                w.writerow([u.utt_id, u.session, u.speaker, u.start_frame, u.end_frame, k, f"{z:.2f}", why])
         write_text(tmp / "norm.json", json.dumps({"mean_deg": mean.tolist(), "std_deg": std.tolist(),
                                                   "axes": list(stats.AXES), "n_frames": int(len(frames))}, indent=1))
         info = {"version": PREPARED_VERSION, "fingerprint": fp, "z_threshold": z_threshold,
                 "points": {a: None if p is None else p.tolist() for a, p in points.items()},
                 "n_utterances": len(utts), "n_kept": len(kept)}
         write_text(tmp / "prepared.json", json.dumps(info, indent=1))  # last: marks the folder complete
-        if out.exists():
-            shutil.rmtree(out)
-        tmp.rename(out)
+        replace_folder(tmp, out)  # one atomic step: a crash leaves the old or the new folder, each complete
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return load_prepared(corpus.root)

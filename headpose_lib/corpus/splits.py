@@ -12,6 +12,10 @@ The groups are shuffled with `seeding.rng(seed, "splits")`, interleaved by the f
 both actors appear in every split ("randomly and fairly selected"), and cut where the running count of
 utterances passes 5% (test) and 15% (test + validation); the rest is training. The split of a corpus is made
 from the prepared corpus's kept utterances and saved as derived/splits.csv (`ensure_splits`).
+
+With one tracked partner (or a track with invalid frames) an utterance serves only some roles
+(`Prepared.roles`): the split is made over every utterance that serves a role, and `Splits.of(split, role)`
+gives the ones a speaker or listener model can use. A setup left without data raises `NoData`.
 """
 
 from __future__ import annotations
@@ -33,6 +37,10 @@ from headpose_lib.corpus.load import Utterance
 SPLITS = ("train", "val", "test")
 PAPER_FRACTIONS = (0.85, 0.10, 0.05)  # "split 85% for training, 10% for validation and 5% for testing"
 COLUMNS = ("utt_id", "session", "speaker", "start_frame", "end_frame", "group", "split")
+
+
+class NoData(HeadposeError):
+    """A setup, split or table cell that has no utterances on this corpus (say, the untracked partner's roles)."""
 
 
 def overlap_groups(utterances: Iterable[Utterance]) -> list[list[Utterance]]:
@@ -116,10 +124,14 @@ class Splits:
     group: dict[str, int]       # utt_id -> overlap group index
     seed: int
     path: Path | None = None
+    roles: dict | None = None   # utt_id -> the roles it serves (Prepared.roles); None: both roles, every utterance
 
-    def of(self, split: str) -> list[Utterance]:
-        """The utterances of "train", "val" or "test"."""
-        return select(self.utterances, self.assignment, split)
+    def of(self, split: str, role: str | None = None) -> list[Utterance]:
+        """The utterances of "train", "val" or "test"; with a role, only those whose track of that role was kept."""
+        out = select(self.utterances, self.assignment, split)
+        if role is None or self.roles is None:
+            return out
+        return [u for u in out if role in self.roles[u.utt_id]]
 
     def __getitem__(self, utt_id: str) -> str:
         """The split of one utterance id."""
@@ -181,8 +193,10 @@ def ensure_splits(corpus_path=None, seed: int = 0) -> Splits:
     from headpose_lib.corpus.prepare import ensure_prepared
     prepared = ensure_prepared(corpus_path)
     path = splits_path(corpus_path, seed)
-    splits = build_splits(prepared.utterances(), seed)
+    utterances = prepared.utterances()  # kept for some role
+    splits = build_splits(utterances, seed)
     text = _csv_text(splits)
     if not (path.is_file() and path.read_text() == text):  # rewritten only when the utterances or the code changed
         write_text(path, text)
-    return Splits(splits.utterances, splits.assignment, splits.group, seed, path)
+    return Splits(splits.utterances, splits.assignment, splits.group, seed, path,
+                  {u.utt_id: prepared.roles(u) for u in utterances})

@@ -6,6 +6,8 @@ per frame at 59.94 fps, in the units of the track (normalised units in the paper
 How we read "the median of the absolute minima and maxima": for every utterance of a group (say, speaker A)
 take the minimum and the maximum of delta d on axis a; pool the absolute values of all these minima and
 maxima (two numbers per utterance) and take their median. One number per group, delta and axis.
+
+A group without tracks (the roles of an untracked partner) has NaN cells, which the text tables print as "-".
 """
 
 from __future__ import annotations
@@ -36,8 +38,9 @@ def utterance_stats(track: np.ndarray) -> np.ndarray:
 
 
 def stats_table(tracks: Iterable[np.ndarray]) -> np.ndarray:
-    """Statistics of many tracks stacked: (n_tracks, kind, stat, axis)."""
-    return np.stack([utterance_stats(t) for t in tracks])
+    """Statistics of many tracks stacked: (n_tracks, kind, stat, axis); (0, 3, 4, 3) for no tracks."""
+    per = [utterance_stats(t) for t in tracks]
+    return np.stack(per) if per else np.empty((0, len(KINDS), len(STATS), 3))
 
 
 def median_abs_extrema(per_utt: np.ndarray, kind: int) -> np.ndarray:
@@ -47,10 +50,13 @@ def median_abs_extrema(per_utt: np.ndarray, kind: int) -> np.ndarray:
 
 
 def table1(groups: Mapping[str, Sequence[np.ndarray]]) -> dict:
-    """Table 1 in the layout of tables.json: {group: {"delta1": [x, y, z], "delta2": [x, y, z]}}."""
+    """Table 1 in the layout of tables.json: {group: {"delta1": [x, y, z], "delta2": [x, y, z]}}; NaN without data."""
     out = {}
     for name, tracks in groups.items():
         per = stats_table(tracks)
+        if not len(per):
+            out[name] = {"delta1": [float("nan")] * 3, "delta2": [float("nan")] * 3}
+            continue
         out[name] = {"delta1": median_abs_extrema(per, 1).round(6).tolist(),
                      "delta2": median_abs_extrema(per, 2).round(6).tolist()}
     return out
@@ -66,14 +72,21 @@ def ratio_table(ours: Mapping, reference: Mapping) -> np.ndarray:
     return as_array(ours) / as_array(reference)
 
 
+def has_data(table: Mapping) -> list[str]:
+    """The groups of a table whose cells are numbers (not NaN for lack of tracks), in GROUPS order."""
+    return [g for g in GROUPS if g in table and np.isfinite(np.array([table[g]["delta1"], table[g]["delta2"]], float)).all()]
+
+
 def format_side_by_side(ours: Mapping, paper: Mapping, title: str = "") -> str:
-    """A text table of ours, the paper and their ratio for every cell."""
+    """A text table of ours, the paper and their ratio for every cell ("-" where a group has no data)."""
     a, b = as_array(ours), as_array(paper)
     lines = [title] if title else []
     lines.append(f"{'group':<11} {'delta':<6} " + "  ".join(f"{ax:>17}" for ax in AXES))
     lines.append(f"{'':<11} {'':<6} " + "  ".join(f"{'ours  paper ratio':>17}" for _ in AXES))
     for gi, g in enumerate(GROUPS):
         for di, d in enumerate(("delta1", "delta2")):
-            cells = "  ".join(f"{a[gi, di, k]:5.3f} {b[gi, di, k]:5.2f} {a[gi, di, k] / b[gi, di, k]:5.2f}" for k in range(3))
+            cells = "  ".join(" ".join(f"{v:{w}}" if np.isfinite(v) else f"{'-':>5}" for v, w in
+                                       ((a[gi, di, k], "5.3f"), (b[gi, di, k], "5.2f"), (a[gi, di, k] / b[gi, di, k], "5.2f")))
+                              for k in range(3))
             lines.append(f"{g:<11} {d:<6} {cells}")
     return "\n".join(lines)

@@ -66,14 +66,14 @@ def _write_openface(path, actor):
 
 @pytest.fixture()
 def recordings(tmp_path):
-    """OpenFace CSVs, a stereo 44.1 kHz WAV (speech on channel 1) and a mono 16 kHz FLAC, a CSV and an RTTM of turns."""
+    """OpenFace CSVs, a stereo 44.1 kHz WAV (speech on channel 1) and a mono 44.1 kHz FLAC, a CSV and an RTTM of turns."""
     src = tmp_path / "src"
     src.mkdir()
     files = {"pose": {a: _write_openface(src / f"of_{a}.csv", a) for a in "AB"}}
     t = np.arange(21 * 44100) / 44100
     stereo = np.stack([np.zeros_like(t), 0.5 * np.sin(2 * np.pi * 220 * t)], axis=1)  # (n, 2)
     sf.write(src / "A.wav", stereo, 44100, subtype="PCM_16")
-    sf.write(src / "B.flac", 0.3 * np.sin(2 * np.pi * 150 * np.arange(21 * 16000) / 16000), 16000)
+    sf.write(src / "B.flac", 0.3 * np.sin(2 * np.pi * 150 * t), 44100)
     files["audio"] = {"A": src / "A.wav", "B": src / "B.flac"}
     (src / "turns.csv").write_text("speaker,start_s,end_s\n" + "".join(f"{n},{s},{e}\n" for n, s, e in TURNS))
     (src / "turns.rttm").write_text("".join(f"SPEAKER conv1 1 {s:.3f} {e - s:.3f} <NA> <NA> {n} <NA> <NA>\n"
@@ -129,8 +129,15 @@ def test_turns_audio_and_prepare_excludes_invalid_utterance(tmp_path, recordings
     assert len(lost_a) == len(lost_b) == 1 and lost_a != lost_b
     assert "invalid frames of A" in rows[lost_a[0]]["reason"]
     assert "invalid frames of B" in rows[lost_b[0]]["reason"]
-    assert {k for k, r in rows.items() if r["kept"] == "0"} == {*lost_a, *lost_b}
-    assert {*lost_a, *lost_b}.isdisjoint(u.utt_id for u in p.utterances())
+    # dropped only for the role of the actor whose frames are invalid
+    by_id = {u.utt_id: u for u in s.utterances}
+    for utt_id, actor in ((lost_a[0], "A"), (lost_b[0], "B")):
+        u = by_id[utt_id]
+        other_role = "listener" if u.speaker == actor else "speaker"
+        assert rows[utt_id]["kept"] == other_role and p.roles(u) == (other_role,)
+        assert u in p.utterances(role=other_role) and u not in p.utterances(role={"speaker": "listener",
+                                                                                   "listener": "speaker"}[other_role])
+    assert all(r["kept"] == "1" for k, r in rows.items() if k not in (*lost_a, *lost_b))
 
 
 def test_rttm_gives_the_same_utterances(tmp_path, recordings):

@@ -1,6 +1,8 @@
 """Corpus preparation: rigid recovery, outlier removal, normalisation, and bad input."""
 
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -9,6 +11,7 @@ from headpose_lib.core.errors import HeadposeError
 from headpose_lib.corpus import prepare
 from headpose_lib.corpus.load import load_corpus
 from headpose_lib.synthetic import truth
+from tests.faults import full_disk, snapshot
 
 
 def test_recovered_rotation_matches_the_truth(tiny_corpus):
@@ -52,8 +55,8 @@ def test_prepare_is_idempotent(tiny_corpus):
 def _break(root, how):
     s = root / "sessions" / "s001"
     if how == "missing":
-        (s / "landmarks_A.npy").unlink()
-        return "landmarks_A.npy"
+        (s / "utterances.csv").unlink()
+        return "utterances.csv"
     if how == "unreadable_audio":
         (s / "audio_B.wav").write_bytes(b"RIFF garbage")
         return "audio_B.wav"
@@ -96,6 +99,76 @@ def test_failed_prepare_keeps_the_previous_result(corpus_copy):
     assert (good.root / "norm.json").read_bytes() == before
 
 
+def test_a_prepare_whose_disk_fills_up_midway_keeps_the_previous_result(corpus_copy):
+    prepare.prepare(corpus_copy)
+    before = snapshot(corpus_copy / "derived")
+    with full_disk(limit=8 * 1024), pytest.raises(OSError):  # each pose file is larger: the first write fails
+        prepare.prepare(corpus_copy, force=True, z_threshold=14.0)
+    assert snapshot(corpus_copy / "derived") == before  # the old prepared folder, and no temporary folder
+
+
+# Runs prepare(force=True) in a child process that dies (os._exit, no cleanup, as in a power cut) just before its
+# k-th rename, replace or rmtree of a folder directly inside derived/: the final swap's steps, whatever they are.
+CRASH = """
+import os, shutil, sys
+from pathlib import Path
+from headpose_lib.corpus import prepare
+
+root, k = Path(sys.argv[1]), int(sys.argv[2])
+calls = []
+
+def dies_before(fn):
+    def wrapped(*args, **kwargs):
+        if any(isinstance(a, (str, os.PathLike)) and Path(a).parent == root / "derived" for a in args):
+            calls.append(fn)
+            if len(calls) == k:
+                os._exit(70)
+        return fn(*args, **kwargs)
+    return wrapped
+
+os.rename, os.replace, shutil.rmtree = dies_before(os.rename), dies_before(os.replace), dies_before(shutil.rmtree)
+prepare.prepare(root, force=True, z_threshold=14.0)
+"""
+
+
+def test_a_crash_at_any_step_of_the_final_swap_leaves_a_complete_prepared_folder(corpus_copy):
+    old = prepare.prepare(corpus_copy)
+    folder = old.root
+    states = {"old": {k: v for k, v in snapshot(folder).items()}}
+    for k in range(1, 8):
+        rc = subprocess.run([sys.executable, "-c", CRASH, str(corpus_copy), str(k)], capture_output=True).returncode
+        assert rc in (0, 70)
+        state = snapshot(folder) if folder.is_dir() else {}
+        info = json.loads(state.get("prepared.json", b"{}"))
+        assert info.get("z_threshold") in (15.0, 14.0), f"no complete prepared folder after a crash at step {k}"
+        states["new" if rc == 0 else f"crash {k}"] = state
+        if rc == 0:
+            break
+        prepare.prepare(corpus_copy, force=True)  # back to the old result for the next crash point
+    assert "new" in states and len(states) >= 3  # crashes at two steps or more were tried
+    assert all(s in (states["old"], states["new"]) for s in states.values())  # old and complete, or new and complete
+    assert prepare.load_prepared(corpus_copy).table == prepare.prepare(corpus_copy, z_threshold=14.0).table
+
+
 def test_missing_corpus_json(tmp_path):
     with pytest.raises(HeadposeError, match="corpus.json"):
         prepare.prepare(tmp_path)
+
+
+def test_an_untracked_actor_serves_no_role(corpus_copy):
+    (corpus_copy / "sessions" / "s001" / "landmarks_A.npy").unlink()  # actor A is not tracked in s001
+    p = prepare.prepare(corpus_copy)
+    assert not p.has_track("s001", "A") and p.has_track("s001", "B") and p.has_track("s000", "A")
+    with pytest.raises(HeadposeError, match="no head track"):
+        p.pose("s001", "A")
+    for r in p.table:
+        u = next(v for v in p.utterances(kept=False) if v.utt_id == r["utt_id"])
+        if r["session"] == "s001" and r["kept"] != "0":  # only B's role is left: speaker of B's turns, else listener
+            assert r["kept"] == ("speaker" if u.speaker == "B" else "listener") and "no track of A" in r["reason"]
+            assert p.roles(u) == (r["kept"],)
+    groups = p.groups()
+    assert any(u.session == "s001" for u in p.utterances())
+    assert sum(len(v) for v in groups.values()) == sum(len(p.roles(u)) for u in p.utterances())
+    frames = np.concatenate([t for ts in groups.values() for t in ts])  # normalisation over the kept tracks only
+    np.testing.assert_allclose(frames.mean(0), 0, atol=1e-4)
+    np.testing.assert_allclose(frames.std(0), 1, atol=1e-4)
