@@ -1,9 +1,12 @@
-"""Atomic file writing, so nothing is half-written: write to a temporary name beside the target, then rename."""
+"""Atomic writes, so nothing is half-written: a file is written beside its target and renamed; a folder is swapped."""
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
 import os
+import sys
 import tempfile
 from pathlib import Path
 from typing import Iterator
@@ -58,3 +61,35 @@ def write_text(target: str | os.PathLike, text: str) -> None:
     """Write a text file atomically."""
     with atomic_path(target) as tmp:
         Path(tmp).write_text(text)
+
+
+def replace_folder(new: str | os.PathLike, target: str | os.PathLike) -> None:
+    """Put the complete folder `new` at `target` in one atomic step; `new` then holds the old folder, if any."""
+    new, target = Path(new), Path(target)
+    if not target.exists():
+        os.rename(new, target)  # a folder renamed onto a free name: one atomic step
+    elif not _exchange(new, target):  # no atomic exchange on this system: the old folder steps aside first
+        aside = new.with_name(new.name + ".old")
+        os.rename(target, aside)
+        try:
+            os.rename(new, target)  # a crash just before this leaves the old folder complete at `aside`
+        except BaseException:
+            os.rename(aside, target)
+            raise
+        os.rename(aside, new)
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap the names of two folders in one atomic step (Linux renameat2 RENAME_EXCHANGE); False where unsupported."""
+    if not sys.platform.startswith("linux"):
+        return False
+    libc = ctypes.CDLL(None, use_errno=True)
+    if not hasattr(libc, "renameat2"):  # glibc < 2.28
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    if libc.renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.EOPNOTSUPP):  # a file system or kernel without the exchange
+        return False
+    raise HeadposeError(b, f"cannot exchange it with {a}: {os.strerror(err)}")
