@@ -84,3 +84,40 @@ def test_a_missing_folder_is_refused_with_its_name(tmp_path):
     with pytest.raises(HeadposeError, match="does not exist") as err:
         atomic.write_text(tmp_path / "no" / "a.txt", "x")
     assert str(tmp_path / "no") in str(err.value) and "\n" not in str(err.value)
+
+
+def _folders(tmp_path):
+    """A folder `new` holding f = "new" and a folder `target` holding f = "old"."""
+    for name in ("new", "target"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "f").write_text("new" if name == "new" else "old")
+    return tmp_path / "new", tmp_path / "target"
+
+
+@pytest.mark.parametrize("exchange", [True, False])  # False: a system without an atomic exchange
+def test_replace_folder_puts_the_new_folder_in_place_and_hands_back_the_old(tmp_path, monkeypatch, exchange):
+    if not exchange:
+        monkeypatch.setattr(atomic, "_exchange", lambda a, b: False)
+    new, target = _folders(tmp_path)
+    atomic.replace_folder(new, target)
+    assert snapshot(tmp_path) == {"target/f": b"new", "new/f": b"old"}
+    atomic.replace_folder(new, tmp_path / "free")  # onto a free name
+    assert snapshot(tmp_path) == {"target/f": b"new", "free/f": b"old"}
+
+
+def test_replace_folder_without_an_exchange_puts_the_old_folder_back_when_the_rename_fails(tmp_path, monkeypatch):
+    import os
+    monkeypatch.setattr(atomic, "_exchange", lambda a, b: False)
+    new, target = _folders(tmp_path)
+    rename, calls = os.rename, []
+
+    def second_fails(a, b):
+        calls.append(a)
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device")
+        rename(a, b)
+
+    monkeypatch.setattr(os, "rename", second_fails)
+    with pytest.raises(OSError):
+        atomic.replace_folder(new, target)
+    assert snapshot(tmp_path) == {"target/f": b"old", "new/f": b"new"}
