@@ -131,6 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
     mo = sub.add_parser("models", help="list the trained checkpoints of a corpus")
     mo.add_argument("--corpus", type=from_cwd, help="corpus folder (default: HEADPOSE_CORPUS, else data/synthetic)")
     mo.set_defaults(func=_models)
+    from headpose_lib.app.render import add_render_parser
+    add_render_parser(sub)
     return ap
 
 

@@ -284,7 +284,9 @@ class Scene:
             a = axes[k + i]
             for c in range(3):
                 a.plot(t, self.tracks[i][:self.n_motion, c], color=AXIS_COLOURS[c], lw=0.9, label=AXIS_NAMES[c])
-            a.set_ylabel(f"{p.label}\n(degrees)", fontsize=small * 0.9)
+            a.set_ylabel("degrees", fontsize=small * 0.9)
+            a.text(0.005, 0.95, p.label, transform=a.transAxes, ha="left", va="top", fontsize=small * 0.9,
+                   color=ROLE_COLOURS["speaker" if p.speaking else "listener"])
         axes[k].legend(loc="upper right", fontsize=small * 0.85, ncol=3, frameon=False, handlelength=1.2)
         for a in axes:
             a.set_xlim(0, t_end)
