@@ -3,8 +3,10 @@
 All three hold degrees in the convention of `headpose_lib.core.rotation` (nod x, yaw y, roll z; X right, Y up,
 Z out of the face towards the camera; R = Ry(yaw) Rx(nod) Rz(roll)) at exactly 60000/1001 fps.
 
-- `.csv`: columns frame,time_s,x_deg,y_deg,z_deg, one row per frame (frame k is at k * 1001 / 60000 s);
-  with several samples a leading `sample` column (0, 1, ...) and the samples one after the other.
+- `.csv`: headpose's one CSV format for head pose, `time,x,y,z` (seconds, degrees), one row per frame (frame k
+  at k * 1001 / 60000 s); with several samples a leading `sample` column (0, 1, ...) and the samples one after
+  the other. `headpose corpus import --pose-format csv` reads the same columns, so a prediction fed back
+  through import gives the same track; `--prior` takes it too. Reading needs increasing times one frame apart.
 - `.npz`: `rotation` (S, T, 3) float32 degrees, `fps` = [60000, 1001] and `n_samples` = S.
 - `.bvh`: ROOT `Neck` at the origin with three position channels (always 0, there only because BVH players
   expect a positioned root), and JOINT `Head` (offset 0 10 0, up the neck) with
@@ -33,7 +35,7 @@ from headpose_lib.core.errors import HeadposeError
 
 FPS_FRACTION = (FPS_NUM, FPS_DEN)
 SUFFIXES = (".csv", ".npz", ".bvh")
-CSV_COLUMNS = ("frame", "time_s", "x_deg", "y_deg", "z_deg")
+CSV_COLUMNS = ("time", "x", "y", "z")
 BVH_HEAD_OFFSET = 10.0  # neck to head joint, arbitrary units (centimetres for most players)
 
 
@@ -82,14 +84,14 @@ def write_motion(path: str | os.PathLike, rotation) -> list[Path]:
 
 
 def _write_csv(path: Path, x: np.ndarray) -> None:
-    """CSV rows frame,time_s,x_deg,y_deg,z_deg, with a leading sample column when x (S, T, 3) has S > 1."""
+    """CSV rows time,x,y,z, with a leading sample column when x (S, T, 3) has S > 1."""
     several = len(x) > 1
     with atomic_path(path) as tmp, tmp.open("w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow((("sample",) if several else ()) + CSV_COLUMNS)
         for s, sample in enumerate(x):
             for k, (a, b, c) in enumerate(sample.tolist()):
-                row = [k, f"{k * FRAME_TIME:.6f}", f"{a:.6f}", f"{b:.6f}", f"{c:.6f}"]
+                row = [f"{k * FRAME_TIME:.6f}", f"{a:.6f}", f"{b:.6f}", f"{c:.6f}"]
                 w.writerow(([s] if several else []) + row)
 
 
@@ -174,26 +176,34 @@ def _read_npz(path: Path) -> np.ndarray:
 
 
 def _read_csv(path: Path) -> np.ndarray:
-    """The rotation of a .csv as (S, T, 3); frames must run 0, 1, ... within each sample."""
+    """The rotation of a .csv time,x,y,z (and sample) as (S, T, 3); times must increase one frame at a time."""
     with path.open(newline="") as f:
         reader = csv.DictReader(f)
         columns = [c.strip() for c in reader.fieldnames or ()]
-        missing = [c for c in ("frame", "x_deg", "y_deg", "z_deg") if c not in columns]
+        missing = [c for c in CSV_COLUMNS if c not in columns]
         if missing:
-            raise HeadposeError(path, f"missing column(s) {', '.join(missing)} (columns: {', '.join(columns) or 'none'})")
+            raise HeadposeError(path, f"missing column(s) {', '.join(missing)} (columns: {', '.join(columns) or 'none'}; "
+                                      f"expected {','.join(CSV_COLUMNS)})")
         reader.fieldnames = columns
         samples: dict[int, list] = {}
+        last: dict[int, tuple[int, float]] = {}  # sample -> (line, time) of its previous row
         for line, row in enumerate(reader, start=2):
             try:
                 s = int(row["sample"]) if "sample" in columns else 0
-                k = int(row["frame"])
-                values = [float(row[c]) for c in ("x_deg", "y_deg", "z_deg")]
+                t = float(row["time"])
+                values = [float(row[c]) for c in ("x", "y", "z")]
             except (TypeError, ValueError):
-                raise HeadposeError(path, f"line {line}: sample and frame must be integers, angles numbers") from None
-            rows = samples.setdefault(s, [])
-            if k != len(rows):
-                raise HeadposeError(path, f"line {line}: frame {k} of sample {s}, expected frame {len(rows)}")
-            rows.append(values)
+                raise HeadposeError(path, f"line {line}: sample must be an integer, time and angles numbers") from None
+            if s in last:
+                step = t - last[s][1]
+                if step <= 0:
+                    how = "repeats" if step == 0 else "goes backwards"
+                    raise HeadposeError(path, f"line {line}: time {t:g} {how} (after {last[s][1]:g} on line {last[s][0]})")
+                if abs(step - FRAME_TIME) > 0.01 * FRAME_TIME:
+                    raise HeadposeError(path, f"line {line}: rows {step:.6f} s apart, expected one frame at 59.94 fps "
+                                              f"({FRAME_TIME:.6f} s); `headpose corpus import --pose-format csv` resamples")
+            last[s] = (line, t)
+            samples.setdefault(s, []).append(values)
     if not samples:
         raise HeadposeError(path, "no frames")
     if sorted(samples) != list(range(len(samples))):

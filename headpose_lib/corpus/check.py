@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from headpose_lib.core.conventions import ACTORS, FPS, FRAME_TIME, SAMPLE_RATE
-from headpose_lib.core.paths import corpus_dir
+from headpose_lib.core.paths import corpus_dir, from_cwd
 from headpose_lib.corpus.load import FORMAT, N_LANDMARKS, UTTERANCE_COLUMNS, VERSION
 
 
@@ -84,16 +84,18 @@ def check_corpus(path=None) -> list[Problem]:
 def check_session(folder: Path, n_frames: int, seen_utts: dict | None = None) -> list[Problem]:
     """Every problem of one session folder of n_frames frames (seen_utts: utt_id -> file, across sessions)."""
     problems: list[Problem] = []
+    tracked = []
     for actor in ACTORS:
         problems += _check_audio(folder / f"audio_{actor}.wav", n_frames)
         present = [k for k in ("landmarks", "pose") if (folder / f"{k}_{actor}.npy").is_file()]
-        if not present:
-            problems.append(Problem(str(folder), "", f"actor {actor} has neither landmarks_{actor}.npy nor pose_{actor}.npy"))
+        tracked += present
         for kind in present:
             shape = (N_LANDMARKS, 3) if kind == "landmarks" else (3,)
             problems += _check_track(folder / f"{kind}_{actor}.npy", n_frames, shape)
         if (folder / f"valid_{actor}.npy").is_file():
             problems += _check_valid(folder / f"valid_{actor}.npy", n_frames)
+    if not tracked:  # one tracked partner is enough; none leaves the session nothing to learn from
+        problems.append(Problem(str(folder), "", "no head track of either actor (landmarks_<actor>.npy or pose_<actor>.npy)"))
     problems += _check_utterances(folder / "utterances.csv", n_frames, {} if seen_utts is None else seen_utts)
     return problems
 
@@ -198,6 +200,29 @@ def _check_utterances(p: Path, n_frames: int, seen: dict) -> list[Problem]:
     return problems
 
 
+def setup_counts(path=None) -> dict[str, int]:
+    """Utterances each training setup can use (its role's track present and valid), before outlier removal."""
+    from headpose_lib.corpus.load import load_corpus
+    from headpose_lib.corpus.prepare import role_reasons
+    corpus = load_corpus(path)
+    utts = corpus.utterances
+    counts = {f"{role}_{a}": 0 for role in ("speaker", "listener") for a in ACTORS}
+    for u, why in zip(utts, role_reasons(corpus, utts)):
+        for role, actor in (("speaker", u.speaker), ("listener", u.listener)):
+            counts[f"{role}_{actor}"] += not why[role]
+    for role in ("speaker", "listener"):
+        counts[f"{role}_AB"] = sum(counts[f"{role}_{a}"] for a in ACTORS)
+    return counts
+
+
+def format_counts(counts: dict[str, int]) -> list[str]:
+    """The per-setup counts as lines, a note beside a setup without data."""
+    lines = ["utterances per setup (the role's track present and valid; before outlier removal):"]
+    for setup, n in counts.items():
+        lines.append(f"  {setup:<12} {n:5d}" + ("   no data: this setup cannot be trained" if n == 0 else ""))
+    return lines
+
+
 def _run_check(args) -> None:
     """headpose corpus check"""
     problems = check_corpus(args.dir)
@@ -206,6 +231,7 @@ def _run_check(args) -> None:
     if problems:
         raise SystemExit(1)
     print("no problems")
+    print("\n".join(format_counts(setup_counts(args.dir))))
 
 
 def add_check_parser(corpus_subparsers) -> None:
@@ -213,6 +239,7 @@ def add_check_parser(corpus_subparsers) -> None:
     p = corpus_subparsers.add_parser(
         "check", help="list every problem of a corpus folder (exit status 1 if there are any)",
         description="Check a corpus folder against data/README.md and print one line per problem "
-                    "(file: where: what); exit status 1 if there are problems, 0 and 'no problems' otherwise.")
-    p.add_argument("dir", type=Path, help="corpus folder (relative paths are taken from the repository root)")
+                    "(file: where: what); exit status 1 if there are problems, 0 and 'no problems' otherwise, "
+                    "followed by how many utterances each training setup has (per actor and role).")
+    p.add_argument("dir", type=from_cwd, help="corpus folder (a relative path is taken from the current directory)")
     p.set_defaults(func=_run_check)

@@ -25,7 +25,8 @@ Head pose, one file per actor, with timestamps on the audio's clock (0 s = the f
   (nod x, yaw y, roll z). A row with an empty or NaN value is invalid.
 
 Resampling: the track is converted to headpose angles at its own frame rate (the mean step of its
-timestamps, gaps left out), then linearly interpolated at the frames k * 1001 / 60000 s. Invalid stretches
+timestamps, gaps left out), then linearly interpolated at the frames k * 1001 / 60000 s (a frame within a
+ten-thousandth of a step of a source frame takes it as it is, so a 59.94 fps track comes back unchanged). Invalid stretches
 are masked, never invented: a frame is invalid when an interpolation neighbour (a source frame it draws on
 with a non-zero weight) is invalid, when its two neighbours are more than `max_gap_frames` (2) source frame
 steps apart (so one dropped frame is bridged, two are not; half a step of tolerance absorbs timestamp
@@ -284,6 +285,7 @@ def resample_pose(track: PoseTrack, n_frames: int, max_gap_frames: float = MAX_G
     i = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, n - 2)  # (n_frames,) left neighbour
     gap = ts[i + 1] - ts[i]
     w = np.clip((t - ts[i]) / gap, 0.0, 1.0)  # (n_frames,) weight of the right neighbour
+    w = np.where(w < 1e-4, 0.0, np.where(w > 1 - 1e-4, 1.0, w))  # a frame on a source frame (rounded times) is it
     eps = 1e-4 * FRAME_TIME  # as in pose_frames
     inside = (t >= ts[0] - eps) & (t <= ts[-1] + eps)
     uses_left, uses_right = w < 1.0, w > 0.0
@@ -452,7 +454,7 @@ def import_session(out_dir: str | os.PathLike, session_id: str, pose: dict, audi
     audio = {a: f for a, f in audio.items() if f is not None}
     if set(audio) != set(ACTORS):
         raise HeadposeError(None, f"audio needs one file for each actor A and B, got {sorted(audio)}")
-    if utterances is None and vad.min_turn_s < MIN_UTTERANCE_FRAMES * FRAME_TIME - 1e-9:
+    if utterances is None and math.ceil(vad.min_turn_s / FRAME_TIME - 1e-9) < MIN_UTTERANCE_FRAMES:
         raise HeadposeError(None, f"minimum turn length {vad.min_turn_s:g} s is under the corpus's shortest utterance (1 s)")
     if vad.overlap not in OVERLAP_MODES:
         raise HeadposeError(None, f"overlap must be one of {', '.join(OVERLAP_MODES)}, got {vad.overlap!r}")

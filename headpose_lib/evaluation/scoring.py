@@ -13,6 +13,9 @@ mismatched-partner test. Models use the setups of the paper's tables (`TABLE_SET
 
 On the synthetic corpus the generator's K true alternatives give the ceiling row (alternative 0 scored as a
 prediction, against the others) and the floor of the MSE (the recorded track against their mean).
+
+A group without data (the roles of an untracked partner) has no test utterances, no trained setup and no
+predictor; its rows and cells are left out.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import torch
 from headpose_lib.core.conventions import FPS
 from headpose_lib.corpus import stats
 from headpose_lib.corpus.load import Utterance
+from headpose_lib.corpus.splits import NoData
 from headpose_lib.evaluation import coupling, metrics
 from headpose_lib.models import blstm, cvae, prior_motion
 from headpose_lib.models.registry import setup_utterances
@@ -80,12 +84,15 @@ def ensure_models(corpus, sz: Sizes, progress: bool = True) -> dict[str, dict]:
     cm = cvae.CVAEConfig(n_latent=sz.n_latent, n_hidden=sz.n_hidden, n_layers=sz.n_layers,
                          n_encoder_hidden=sz.n_encoder_hidden, span_k=sz.span_k)
     out = {"BLSTM": {}, "prior motion": {}, "CVAE": {}, "window": w}
-    for s in sorted(set(TABLE_SETUPS["BLSTM"].values())):
-        out["BLSTM"][s] = cache.ensure_blstm(corpus, s, w, bm, tcfg, sz.batch_size, progress)[0]
-    for s in sorted(set(TABLE_SETUPS["prior motion"].values())):
-        out["prior motion"][s] = cache.ensure_prior_motion(corpus, s, w1, pmc, tcfg, sz.batch_size, progress)[0]
-    for s in sorted(set(TABLE_SETUPS["CVAE"].values())):
-        out["CVAE"][s] = cache.ensure_cvae(corpus, s, w, cm, tcfg, sz.batch_size, sz.beta, progress)[0]
+    make = {"BLSTM": lambda s: cache.ensure_blstm(corpus, s, w, bm, tcfg, sz.batch_size, progress),
+            "prior motion": lambda s: cache.ensure_prior_motion(corpus, s, w1, pmc, tcfg, sz.batch_size, progress),
+            "CVAE": lambda s: cache.ensure_cvae(corpus, s, w, cm, tcfg, sz.batch_size, sz.beta, progress)}
+    for family, ensure in make.items():
+        for s in sorted(set(TABLE_SETUPS[family].values())):
+            try:
+                out[family][s] = ensure(s)[0]
+            except NoData as e:  # a setup without data is left out
+                print(f"{family} {s}: {e.problem}")
     return out
 
 
@@ -111,7 +118,9 @@ def model_predictor(family: str, models: dict, prepared, n_samples: int = 1, see
     w = models["window"]
     removed = prior_motion.removed_frames(prepared)
 
-    def for_group(group: str) -> Predictor:
+    def for_group(group: str) -> Predictor | None:
+        if TABLE_SETUPS[family][group] not in models[family]:
+            return None  # its setup had no data
         model, role = models[family][TABLE_SETUPS[family][group]], group.split("_")[0]
 
         def predict(u, features, speaker_track):
@@ -129,7 +138,10 @@ def mean_pose_predictor(prepared, train: list[Utterance]) -> Callable[[str], Pre
     """group -> the mean of the group's training tracks, at every frame."""
     def for_group(group):
         role = group.split("_")[0]
-        mean = np.concatenate([prepared.track(v, role) for v in setup_utterances(train, group)]).mean(0)  # (3,)
+        tracks = [prepared.track(v, role) for v in setup_utterances(train, group) if prepared.usable(v, role)]
+        if not tracks:
+            return None
+        mean = np.concatenate(tracks).mean(0)  # (3,)
         return lambda u, features, speaker_track: np.broadcast_to(mean, (1, len(features), 3)).copy()
     return for_group
 
@@ -138,7 +150,9 @@ def random_clip_predictor(prepared, train: list[Utterance], seed: int = 0) -> Ca
     """group -> a random stretch of a random training track of the group (tiled if the track is shorter)."""
     def for_group(group):
         role = group.split("_")[0]
-        tracks = [prepared.track(v, role) for v in setup_utterances(train, group)]
+        tracks = [prepared.track(v, role) for v in setup_utterances(train, group) if prepared.usable(v, role)]
+        if not tracks:
+            return None
 
         def predict(u, features, speaker_track):
             r = np.random.default_rng(utterance_seed(seed, u))
@@ -169,11 +183,13 @@ def nearest_neighbour_predictor(prepared, store, train: list[Utterance], win: in
         role = group.split("_")[0]
         descs, motions = [], []
         for v in setup_utterances(train, group):
-            if v.n_frames < win:
+            if v.n_frames < win or not prepared.usable(v, role):
                 continue
             starts = starts_of(v.n_frames)
             descs.append(_descriptors(store.utterance(v), starts, win))
             motions.append(prepared.track(v, role)[starts[:, None] + np.arange(win)])  # (W, win, 3)
+        if not descs:
+            return None
         descs, motions = np.concatenate(descs), np.concatenate(motions)  # (N, 160), (N, win, 3)
         hann = np.hanning(win + 2)[1:-1][:, None]  # (win, 1) overlap-add weights, never 0
 
@@ -192,8 +208,8 @@ def nearest_neighbour_predictor(prepared, store, train: list[Utterance], win: in
 
 
 def copy_speaker_predictor() -> Callable[[str], Predictor | None]:
-    """group -> for a listener, the speaker's own recorded motion; no predictor for a speaker."""
-    return lambda group: (lambda u, f, speaker_track: speaker_track[None]) if group.startswith("listener") else None
+    """group -> for a listener, the speaker's own recorded motion (None where it is not kept); none for a speaker."""
+    return lambda group: (lambda u, f, sp: None if sp is None else sp[None]) if group.startswith("listener") else None
 
 
 # ---------------------------------------------------------------- the test set and the scores
@@ -204,7 +220,7 @@ class TestSet:
 
     utts: dict[str, list[Utterance]]
     true: dict[str, list[np.ndarray]]           # recorded (T, 3) normalised
-    speaker: dict[str, list[np.ndarray]]        # the speaker's recorded track of the same utterance
+    speaker: dict[str, list[np.ndarray | None]]  # the speaker's recorded track of the same utterance, None if not kept
     features: dict[str, np.ndarray]             # utt_id -> speaker's features (T, 40)
     alternatives: dict[str, list[np.ndarray]] | None  # generator's (K, T, 3) normalised, synthetic corpora only
     std_deg: np.ndarray                         # (3,) degrees per normalised unit
@@ -213,7 +229,7 @@ class TestSet:
 def build_test_set(corpus, prepared, store, test: list[Utterance], k: int) -> TestSet:
     """The test split's tracks, features and (on a synthetic corpus) K true alternatives per utterance and role."""
     from headpose_lib.synthetic import truth
-    utts = {g: setup_utterances(test, g) for g in GROUPS}
+    utts = {g: [u for u in setup_utterances(test, g) if prepared.usable(u, g.split("_")[0])] for g in GROUPS}
     alts = None
     if corpus.synthetic:
         alts = {}
@@ -221,18 +237,21 @@ def build_test_set(corpus, prepared, store, test: list[Utterance], k: int) -> Te
             by_id = truth.alternatives_by_utterance(corpus, prepared, [u for g in groups for u in utts[g]], role, k)
             alts.update({g: [by_id[u.utt_id] for u in utts[g]] for g in groups})
     return TestSet(utts, {g: [prepared.track(u, g.split("_")[0]) for u in us] for g, us in utts.items()},
-                   {g: [prepared.track(u, "speaker") for u in us] for g, us in utts.items()},
+                   {g: [prepared.track(u, "speaker") if prepared.usable(u, "speaker") else None for u in us]
+                    for g, us in utts.items()},
                    {u.utt_id: store.utterance(u) for u in test}, alts, np.asarray(prepared.std))
 
 
 def run_predictor(for_group, test: TestSet, groups) -> dict[str, list[np.ndarray]]:
-    """Predictions (S, T, 3) for every test utterance of the groups the predictor serves."""
+    """Predictions (S, T, 3) for every test utterance of the groups the predictor serves (and that have data)."""
     out = {}
     torch.manual_seed(0)
     for g in groups:
-        p = for_group(g)
+        p = for_group(g) if test.utts[g] else None
         if p is not None:
-            out[g] = [p(u, test.features[u.utt_id], sp) for u, sp in zip(test.utts[g], test.speaker[g])]
+            preds = [p(u, test.features[u.utt_id], sp) for u, sp in zip(test.utts[g], test.speaker[g])]
+            if all(x is not None for x in preds):
+                out[g] = preds
     return out
 
 
@@ -242,7 +261,8 @@ def mismatched(for_group, test: TestSet, group: str) -> list[np.ndarray]:
     out = []
     for i, u in enumerate(us):
         j = (i + 1) % len(us)
-        out.append(p(u, fit_length(test.features[us[j].utt_id], u.n_frames), fit_length(test.speaker[group][j], u.n_frames)))
+        sp = test.speaker[group][j]
+        out.append(p(u, fit_length(test.features[us[j].utt_id], u.n_frames), None if sp is None else fit_length(sp, u.n_frames)))
     return out
 
 
@@ -345,7 +365,7 @@ def evaluate(rows_from: dict, test: TestSet, corpus_table: dict) -> dict[str, di
         for name, for_group in rows_from.items():
             preds = run_predictor(for_group, test, groups)
             if preds:
-                mm = {g: mismatched(for_group, test, g) for g in groups} if role == "listener" else None
+                mm = {g: mismatched(for_group, test, g) for g in preds} if role == "listener" else None
                 rows[name] = score(preds, test, floor, corpus_table, mm)
         if test.alternatives is not None:
             rows["true alternative"] = score(ceiling_predictions(test, groups), test, floor, corpus_table)

@@ -79,6 +79,8 @@ def blocked_frames(prepared, utterances: Sequence[Utterance]) -> dict[tuple[str,
     for u in utterances:
         for actor in (u.speaker, u.listener):
             key = (u.session, actor)
+            if not prepared.has_track(u.session, actor):  # an untracked partner has no frames to block
+                continue
             if key not in out:
                 out[key] = np.zeros(len(prepared.pose(u.session, actor)), bool)
             out[key][u.start_frame:u.end_frame] = True

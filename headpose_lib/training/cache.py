@@ -24,7 +24,7 @@ from headpose_lib.core.errors import HeadposeError
 from headpose_lib.core.paths import checkpoints_dir
 from headpose_lib.core.seeding import set_seed
 from headpose_lib.corpus.prepare import ensure_prepared
-from headpose_lib.corpus.splits import ensure_splits
+from headpose_lib.corpus.splits import NoData, ensure_splits
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models.blstm import BLSTM, BLSTMConfig
 from headpose_lib.models.cvae import CVAE, CVAEConfig, make_loss
@@ -66,8 +66,12 @@ def ensure_trained(corpus, family: str, setup: str, make_model: Callable[[], nn.
     set_seed(train_cfg.seed)  # the initial weights depend only on the configuration
     model = make_model()
     if not (folder / "best.pt").is_file():
-        sets = {name: make_set(prepared, store, setup_utterances(splits.of(name), setup), role)
-                for name in ("train", "val")}
+        utts = {name: setup_utterances(splits.of(name, role), setup) for name in ("train", "val")}  # the role's kept tracks
+        for name, us in utts.items():
+            if not us:  # say, the roles of an untracked partner
+                raise NoData(corpus, f"setup {setup} has no {name} utterances on this corpus (no kept {role} track "
+                                     f"of {' or '.join(SETUPS[setup][1])}): it cannot be trained")
+        sets = {name: make_set(prepared, store, us, role) for name, us in utts.items()}
         info = {"family": family, "setup": setup, "role": role, "batch_size": batch_size,
                 "feature_norm": {"mean": store.norm.mean.tolist(), "std": store.norm.std.tolist()},
                 "motion_norm": {"mean_deg": prepared.mean.tolist(), "std_deg": prepared.std.tolist()},

@@ -38,9 +38,9 @@ def test_csv_columns_and_times(tmp_path):
     export.write_motion(tmp_path / "two.csv", _motion(n_samples=2, n_frames=3))
     one = (tmp_path / "one.csv").read_text().splitlines()
     two = (tmp_path / "two.csv").read_text().splitlines()
-    assert one[0] == "frame,time_s,x_deg,y_deg,z_deg" and two[0] == "sample,frame,time_s,x_deg,y_deg,z_deg"
-    assert float(one[3].split(",")[1]) == pytest.approx(2 * 1001 / 60000, abs=1e-6)
-    assert len(two) == 1 + 2 * 3 and two[4].startswith("1,0,")
+    assert one[0] == "time,x,y,z" and two[0] == "sample,time,x,y,z"
+    assert float(one[3].split(",")[0]) == pytest.approx(2 * 1001 / 60000, abs=1e-6)
+    assert len(two) == 1 + 2 * 3 and two[4].startswith("1,0.000000,")
 
 
 def test_npz_holds_fps_and_sample_count(tmp_path):
@@ -97,10 +97,13 @@ def test_non_finite_rotation_raises_and_writes_nothing(tmp_path):
 
 
 @pytest.mark.parametrize("text,problem", [
-    ("frame,time_s,x_deg,y_deg\n0,0,1,2\n", "missing column"),
-    ("frame,time_s,x_deg,y_deg,z_deg\n0,0,1,2,nan\n", "NaN"),
-    ("frame,time_s,x_deg,y_deg,z_deg\n0,0,1,2,3\n2,0,1,2,3\n", "expected frame 1"),
-    ("frame,time_s,x_deg,y_deg,z_deg\n0,0,1,x,3\n", "line 2"),
+    ("time,x,y\n0,1,2\n", "missing column"),
+    ("frame,time_s,x_deg,y_deg,z_deg\n0,0,1,2,3\n", "missing column"),  # the old columns
+    ("time,x,y,z\n0,1,2,nan\n", "NaN"),
+    ("time,x,y,z\n0.5,1,2,3\n0.5,1,2,3\n", "line 3: time 0.5 repeats"),
+    ("time,x,y,z\n0.5,1,2,3\n0.4,1,2,3\n", "line 3: time 0.4 goes backwards"),
+    ("time,x,y,z\n0,1,2,3\n0.04,1,2,3\n", "expected one frame at 59.94 fps"),
+    ("time,x,y,z\n0,1,x,3\n", "line 2"),
 ])
 def test_read_motion_errors_are_one_line(tmp_path, text, problem):
     (tmp_path / "m.csv").write_text(text)
@@ -115,3 +118,20 @@ def test_read_motion_npz_wrong_shape(tmp_path):
         export.read_motion(tmp_path / "m.npz")
     with pytest.raises(HeadposeError, match="file is missing"):
         export.read_motion(tmp_path / "none.npz")
+
+
+def test_a_prediction_fed_back_through_import_gives_the_same_track(tmp_path):
+    import soundfile as sf
+
+    from headpose_lib.corpus import importers
+    from headpose_lib.corpus.load import load_corpus
+    x = _motion(n_frames=300)  # (T, 3) degrees, 5 s at 59.94 fps
+    export.write_motion(tmp_path / "pred.csv", x)
+    for a in "AB":
+        sf.write(tmp_path / f"{a}.wav", 0.3 * np.sin(np.arange(6 * 16000) * (0.1 if a == "A" else 0.2)), 16000)
+    (tmp_path / "turns.csv").write_text("speaker,start_s,end_s\nA,0.5,3.0\nB,3.0,4.9\n")
+    importers.import_session(tmp_path / "c", "s0", pose={"A": tmp_path / "pred.csv"}, pose_format="csv",
+                             audio={a: tmp_path / f"{a}.wav" for a in "AB"}, utterances=tmp_path / "turns.csv")
+    s = load_corpus(tmp_path / "c").session("s0")
+    assert s.n_frames == len(x) and s.valid("A").all() and not s.has("pose", "B")
+    np.testing.assert_allclose(s.pose("A"), x, atol=1e-4)  # the same track, to the CSV's 6 decimals

@@ -60,8 +60,8 @@ def test_blstm_csv_has_a_row_per_frame_at_59_94_fps(ckpts, speech, tmp_path, cap
     rc, err = run([str(speech), "--model", str(ckpts["blstm"]), "--role", "speaker", "--out", str(out), "--quiet"], capsys)
     assert rc == 0 and not err
     rows = list(csv.DictReader(out.open()))
-    assert len(rows) == n_frames_for(3 * 16000) and list(rows[0]) == ["frame", "time_s", "x_deg", "y_deg", "z_deg"]
-    assert float(rows[60]["time_s"]) == pytest.approx(60 * 1001 / 60000, abs=1e-6)
+    assert len(rows) == n_frames_for(3 * 16000) and list(rows[0]) == ["time", "x", "y", "z"]
+    assert float(rows[60]["time"]) == pytest.approx(60 * 1001 / 60000, abs=1e-6)
     from headpose_lib.app.predict import predict_features, speech_features
     from headpose_lib.training.cache import load_model
     model, ckpt = load_model(ckpts["blstm"])
