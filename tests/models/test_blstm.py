@@ -33,19 +33,22 @@ def test_a_step_sees_the_future():
     assert d[10] > 1e-4  # the backward direction carries the future back
 
 
-def test_ensure_blstm_trains_once_and_caches(tiny_corpus):
+def test_ensure_blstm_trains_once_and_caches(tiny_corpus, monkeypatch):
     from headpose_lib.models import windows
     from headpose_lib.training import protocol as training
     wcfg = windows.WindowConfig(n_steps=29, span_k=3)
     mcfg = BLSTMConfig(n_hidden=8, n_layers=1, span_k=3)
     tcfg = training.TrainConfig(max_epochs=2, patience=1)
+    trained = []  # one entry per call of the training protocol
+    monkeypatch.setattr(cache, "train", lambda *a, **k: trained.append(a[4]) or training.train(*a, **k))
     model, ckpt = cache.ensure_blstm(tiny_corpus, "speaker_A", wcfg, mcfg, tcfg, batch_size=16, progress=False)
+    assert len(trained) == 1
     assert len(ckpt["history"]) == 2 and ckpt["extra"]["setup"] == "speaker_A"
     assert len(ckpt["extra"]["feature_norm"]["mean"]) == 40 and len(ckpt["extra"]["motion_norm"]["std_deg"]) == 3
     best = next((tiny_corpus / "derived" / "checkpoints" / "blstm").glob("speaker_A-*/best.pt"))
     stamp = best.stat().st_mtime_ns
     again, _ = cache.ensure_blstm(tiny_corpus, "speaker_A", wcfg, mcfg, tcfg, batch_size=16, progress=False)
-    assert best.stat().st_mtime_ns == stamp  # loaded, not retrained
+    assert best.stat().st_mtime_ns == stamp and len(trained) == 1  # loaded, not trained again
     for a, b in zip(model.state_dict().values(), again.state_dict().values()):
         assert torch.equal(a, b)
 
@@ -53,6 +56,9 @@ def test_ensure_blstm_trains_once_and_caches(tiny_corpus):
 def test_setups_select_the_right_tracks(tiny_corpus):
     from headpose_lib.corpus.load import load_corpus
     utts = load_corpus(tiny_corpus).utterances
-    assert all(u.speaker == "A" for u in registry.setup_utterances(utts, "speaker_A"))
-    assert all(u.listener == "B" for u in registry.setup_utterances(utts, "listener_B"))
-    assert len(registry.setup_utterances(utts, "speaker_AB")) == len(utts)
+    ids = {setup: [u.utt_id for u in registry.setup_utterances(utts, setup)] for setup in registry.SETUPS}
+    by_speaker = {a: [u.utt_id for u in utts if u.speaker == a] for a in "AB"}  # from the utterances alone
+    assert by_speaker["A"] and by_speaker["B"]  # both actors speak, so every setup below is non-empty
+    assert ids["speaker_A"] == by_speaker["A"] and ids["speaker_B"] == by_speaker["B"]  # complete, in order
+    assert ids["listener_B"] == by_speaker["A"] and ids["listener_A"] == by_speaker["B"]  # B listens while A speaks
+    assert ids["speaker_AB"] == ids["listener_AB"] == [u.utt_id for u in utts]

@@ -8,7 +8,7 @@ from headpose_lib.corpus.prepare import ensure_prepared
 from headpose_lib.corpus.splits import ensure_splits
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models import prior_motion as pm
-from headpose_lib.models.windows import WindowConfig
+from headpose_lib.models.windows import WindowConfig, window_starts
 from headpose_lib.training import cache
 from headpose_lib.training.protocol import TrainConfig
 
@@ -91,11 +91,59 @@ def test_windows_read_the_true_prior_and_skip_blocked_ones(tiny_corpus):
     np.testing.assert_array_equal(pm.seed_motion(prepared, u, "speaker"), pm.prior_frames(track, u.start_frame, 45))
 
 
-def test_ensure_prior_motion_trains_once_and_caches(tiny_corpus):
+def test_ensure_prior_motion_trains_once_and_caches(tiny_corpus, monkeypatch):
+    from headpose_lib.training import protocol
+    trained = []  # one entry per call of the training protocol
+    monkeypatch.setattr(cache, "train", lambda *a, **k: trained.append(a[4]) or protocol.train(*a, **k))
     cfg, tcfg = WindowConfig(n_steps=32, span_k=1, hop=16), TrainConfig(max_epochs=1, seed=1)
     m1, ck1 = cache.ensure_prior_motion(tiny_corpus, "speaker_A", cfg, CFG, tcfg, 64, progress=False)
+    assert len(trained) == 1
     m2, ck2 = cache.ensure_prior_motion(tiny_corpus, "speaker_A", cfg, CFG, tcfg, 64, progress=False)
+    assert len(trained) == 1  # loaded, not trained again
     assert len(ck1["history"]) == 1 and ck2["extra"]["setup"] == "speaker_A" and ck2["extra"]["role"] == "speaker"
     for a, b in zip(m1.state_dict().values(), m2.state_dict().values()):
         assert torch.equal(a, b)
     assert ck2["extra"]["window"]["n_steps"] == 32
+
+
+def _prior_leaks(prepared, ws, utterances, role, cfg, outside):
+    """Windows of ws whose prior motion holds a frame of an utterance in `outside`, found from the intervals alone."""
+    priors, n_prior = {np.asarray(p).tobytes() for p in ws.prior.numpy()}, ws.prior.shape[1]
+    leaks = []
+    for u in utterances:
+        actor = u.speaker if role == "speaker" else u.listener
+        track = prepared.pose(u.session, actor)
+        for s in window_starts(u.n_frames, cfg):
+            lo, hi = max(u.start_frame + s - n_prior, 0), u.start_frame + s  # the prior's frames [lo, hi)
+            if pm.prior_frames(track, hi, n_prior).tobytes() not in priors:
+                continue  # a window the set left out
+            leaks += [(u.utt_id, s, v.utt_id) for v in outside if v.session == u.session
+                      and v.start_frame < hi and lo < v.end_frame]
+    return leaks
+
+
+def test_the_cache_keeps_held_out_frames_out_of_the_prior_input(tiny_corpus, monkeypatch):
+    built = []
+
+    class Spy(pm.PriorWindowSet):
+        @classmethod
+        def build(cls, *args, **kwargs):
+            built.append((args, kwargs, super().build(*args, **kwargs)))
+            return built[-1][2]
+
+    monkeypatch.setattr(cache, "PriorWindowSet", Spy)
+    cfg = WindowConfig(n_steps=32, span_k=1, hop=16)
+    cache.ensure_prior_motion(tiny_corpus, "listener_AB", cfg, CFG, TrainConfig(max_epochs=1, seed=7), 64,
+                              progress=False)
+    prepared, split = ensure_prepared(tiny_corpus), ensure_splits(tiny_corpus)
+    assert len(built) == 2  # the training and the validation set
+    leaks_without_guard = 0
+    for name, (args, kwargs, ws) in zip(("train", "val"), built):
+        utts = args[2]
+        inside = {u.utt_id for u in split.of(name)}
+        assert utts and {u.utt_id for u in utts} <= inside
+        outside = [v for v in prepared.utterances(kept=False) if v.utt_id not in inside]  # other splits, removed ones
+        assert _prior_leaks(prepared, ws, utts, "listener", cfg, outside) == [], f"held-out frames in {name} priors"
+        unguarded = pm.PriorWindowSet.build(*args[:5], n_prior=CFG.n_prior)
+        leaks_without_guard += len(_prior_leaks(prepared, unguarded, utts, "listener", cfg, outside))
+    assert leaks_without_guard > 0, "this corpus has no prior that could leak: the check would prove nothing"
