@@ -62,11 +62,14 @@ def test_blstm_csv_has_a_row_per_frame_at_59_94_fps(ckpts, speech, tmp_path, cap
     rows = list(csv.DictReader(out.open()))
     assert len(rows) == n_frames_for(3 * 16000) and list(rows[0]) == ["time", "x", "y", "z"]
     assert float(rows[60]["time"]) == pytest.approx(60 * 1001 / 60000, abs=1e-6)
-    from headpose_lib.app.predict import predict_features, speech_features
-    from headpose_lib.training.cache import load_model
-    model, ckpt = load_model(ckpts["blstm"])
-    expected = predict_features(model, ckpt, speech_features(speech, ckpt["extra"]["feature_norm"]))[0]  # degrees
-    np.testing.assert_allclose(read_motion(out), expected, atol=2e-6)  # the file holds the model's output in degrees
+    from headpose_lib.corpus.audio import load_audio
+    from headpose_lib.features.filterbank import log_filterbank
+    from headpose_lib.models.windows import WindowConfig, predict_utterance
+    model = MODELS["blstm"][0].eval()  # the module the fixture saved, not one rebuilt from the checkpoint
+    feats = ((log_filterbank(load_audio(speech), 16000) + 8.0) / 3.0).astype(np.float32)  # the fixture's feature_norm
+    normalised = predict_utterance(model, feats, WindowConfig(n_steps=32, span_k=3, hop=8))[0]  # (T, 3)
+    degrees = normalised * np.array([4.0, 6.0, 2.0]) + np.array([1.0, -2.0, 0.5])  # the fixture's motion_norm, by hand
+    np.testing.assert_allclose(read_motion(out), degrees, atol=2e-5)  # the file holds the model's output in degrees
 
 
 def test_cvae_samples_are_reproducible_from_the_seed(ckpts, speech, tmp_path, capsys):
@@ -96,10 +99,15 @@ def test_prior_motion_starts_from_rest_or_from_the_given_motion(ckpts, speech, t
 def test_flac_at_another_rate_gives_the_same_frames(ckpts, speech, tmp_path, capsys):
     x, sr = sf.read(speech)
     flac = tmp_path / "speech.flac"
-    sf.write(flac, x[:, 0], sr)
-    rc, _ = run([str(flac), "--model", str(ckpts["blstm"]), "--role", "speaker", "--out", str(tmp_path / "f.npz"),
-                 "--quiet", "--channel", "0"], capsys)
-    assert rc == 0 and read_motion(tmp_path / "f.npz").shape == (n_frames_for(3 * 16000), 3)
+    sf.write(flac, x[:, 0], sr)  # the WAV's left channel, losslessly, at the same 22.05 kHz
+    motion = {}
+    for name, path in (("flac", flac), ("wav", speech)):
+        rc, _ = run([str(path), "--model", str(ckpts["blstm"]), "--role", "speaker", "--out",
+                     str(tmp_path / f"{name}.npz"), "--quiet", "--channel", "0"], capsys)
+        assert rc == 0
+        motion[name] = read_motion(tmp_path / f"{name}.npz")
+    assert motion["flac"].shape == (n_frames_for(3 * 16000), 3) and np.ptp(motion["flac"], axis=0).min() > 0
+    np.testing.assert_allclose(motion["flac"], motion["wav"], rtol=0, atol=1e-6)  # frame by frame
 
 
 def test_channel_picks_one_side(ckpts, speech, tmp_path, capsys):
@@ -142,14 +150,21 @@ def _bad_audio(kind, d):
     return p
 
 
-@pytest.mark.parametrize("kind,words", [("missing", "does not exist"), ("empty", ""), ("truncated", ""),
-                                        ("not_audio", ""), ("too_short", "shorter than one analysis window"),
-                                        ("silence", "silent"), ("nan", "NaN")])
-def test_bad_audio_gives_one_line_and_no_output(kind, words, ckpts, tmp_path, capsys):
+# kind -> the problem the one line must state, after the file's path
+BAD_AUDIO = {"missing": "audio file does not exist", "empty": "cannot read audio: Format not recognised",
+             "truncated": "cannot read audio: Error in WAV file. No 'data' chunk marker",
+             "not_audio": "cannot read audio",
+             "too_short": "shorter than one analysis window", "silence": "audio is silent", "nan": "NaN"}
+
+
+@pytest.mark.parametrize("kind", BAD_AUDIO)
+def test_bad_audio_gives_one_line_and_no_output(kind, ckpts, tmp_path, capsys):
     path, out = _bad_audio(kind, tmp_path), tmp_path / "out.csv"
     rc, err = run([str(path), "--model", str(ckpts["blstm"]), "--role", "speaker", "--out", str(out), "--quiet"], capsys)
-    assert rc == 2 and len(err) == 1 and err[0].startswith("headpose: error:") and path.name in err[0]
-    assert words in err[0] and not out.exists() and "Traceback" not in err[0]
+    assert rc == 2 and len(err) == 1 and err[0].startswith(f"headpose: error: {path}: ")  # the file first
+    assert BAD_AUDIO[kind] in err[0] and not out.exists() and "Traceback" not in err[0]
+    if kind == "not_audio":  # fails until corpus/audio.py stops passing on libsndfile's "File does not exist"
+        assert "does not exist" not in err[0], "the file exists: the message must not say otherwise"
 
 
 def test_bad_requests_are_refused_before_any_work(ckpts, speech, tmp_path, capsys):
