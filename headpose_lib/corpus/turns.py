@@ -10,7 +10,8 @@
 3. Overlap (both channels active at once): `overlap="keep"` keeps both, as overlapping talk (the corpus format
    allows overlapping utterances); `overlap="louder"` gives the frame only to the channel further above its own
    floor, which removes the partner's voice leaking into a close-talking microphone.
-4. Pauses inside a turn: gaps shorter than `gap_s` between active stretches of the same channel are closed.
+4. Pauses inside a turn: gaps shorter than `gap_s` between active stretches of the same channel are closed
+   (after step 3, so a turn's frames lost to a partner's louder word rejoin it; genuine overlap can stay).
 5. Turns shorter than `min_turn_s` are dropped (the corpus's utterances are at least 1 s).
 """
 
@@ -95,7 +96,7 @@ def detect_turns(channels: dict[str, np.ndarray], n_frames: int, cfg: VadConfig 
     min_len, max_gap = int(np.ceil(cfg.min_turn_s / FRAME_TIME - 1e-9)), int(round(cfg.gap_s / FRAME_TIME))
     turns = []
     for actor, act in active.items():
-        act = close_gaps(act, max_gap)
+        act = close_gaps(act, max_gap)  # after the overlap: a turn's frames lost to the partner's louder word rejoin
         active[actor] = act
         turns += [(actor, s, e) for s, e in runs(act) if e - s >= min_len]
     return sorted(turns, key=lambda t: (t[1], t[2], t[0])), active

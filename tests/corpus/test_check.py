@@ -13,7 +13,10 @@ from headpose_lib.corpus.check import check_corpus
 def test_sound_corpus_has_no_problems(tiny_corpus, capsys):
     assert check_corpus(tiny_corpus) == []
     assert main(["corpus", "check", str(tiny_corpus)]) == 0
-    assert capsys.readouterr().out.strip() == "no problems"
+    out = capsys.readouterr().out.splitlines()
+    assert out[0] == "no problems" and "utterances per setup" in out[1]
+    counts = {line.split()[0]: int(line.split()[1]) for line in out[2:]}  # both actors tracked: every setup has data
+    assert counts["speaker_AB"] == counts["speaker_A"] + counts["speaker_B"] > 0 and min(counts.values()) > 0
 
 
 def _break_everything(root):

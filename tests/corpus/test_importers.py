@@ -222,3 +222,109 @@ def test_cli_import(tmp_path, recordings, capsys):
     out = capsys.readouterr().out
     assert "imported session s1" in out and "1 utterance(s) under 1 s" in out
     assert main(argv) == 2 and "already exists" in capsys.readouterr().err
+
+
+def test_rotvec_conversion_matches_scipy():
+    from scipy.spatial.transform import Rotation
+    rv = np.random.default_rng(1).normal(0, 0.5, (200, 3))  # (N, 3) radians, up to about 90 degrees
+    ours = importers.rotvec_to_headpose(rv)  # (N, 3) nod x, yaw y, roll z
+    ref = Rotation.from_rotvec(rv).as_euler("YXZ", degrees=True)  # intrinsic Y X Z: R = Ry(yaw) Rx(nod) Rz(roll)
+    np.testing.assert_allclose(ours, ref[:, [1, 0, 2]], atol=1e-9)
+    np.testing.assert_allclose(importers.rotvec_to_headpose(np.zeros((1, 3))), 0, atol=1e-12)
+
+
+def _one_partner(src, fmt="csv"):
+    """Actor A's head as a rotvec .npz (T, 6) at 25 fps or a rotvec CSV; no pose for B."""
+    from scipy.spatial.transform import Rotation
+    t = np.arange(0, 20.0, 1 / 25)
+    deg = np.stack([10 * np.sin(t), 20 * np.cos(0.5 * t), 5 * np.sin(0.3 * t)], axis=1)  # (N, 3) ours
+    rv = Rotation.from_euler("YXZ", deg[:, [1, 0, 2]], degrees=True).as_rotvec()  # (N, 3)
+    if fmt == "npz":
+        np.savez(src / "flame.npz", pose=np.concatenate([rv, np.zeros_like(rv)], 1))
+        return src / "flame.npz", t, deg
+    (src / "rv.csv").write_text("time,rx,ry,rz\n" + "".join(f"{a:.4f},{b:.9f},{c:.9f},{d:.9f}\n" for a, (b, c, d) in zip(t, rv)))
+    return src / "rv.csv", t, deg
+
+
+@pytest.mark.parametrize("fmt", ["csv", "npz"])
+def test_one_tracked_partner_with_rotvec_pose(tmp_path, recordings, fmt):
+    path, t, deg = _one_partner(recordings["src"], fmt)
+    report = importers.import_session(tmp_path / "c", "s0", pose={"A": path}, pose_format="rotvec", pose_fps=25.0,
+                                      audio=recordings["audio"], audio_channel={"A": 1, "B": "mean"},
+                                      utterances=recordings["src"] / "turns.csv", speaker_names=NAMES)
+    corpus = load_corpus(tmp_path / "c")
+    s = corpus.session("s0")
+    assert not s.has("pose", "B") and not s.has("valid", "B") and "no pose file" in "\n".join(report.lines())
+    tf = np.arange(s.n_frames) * FRAME_TIME
+    expected = np.stack([np.interp(tf, t, deg[:, i]) for i in range(3)], axis=1)
+    np.testing.assert_allclose(s.pose("A"), expected, atol=0.05)  # linear interpolation of a 25 fps track
+    assert corpus.meta["sessions"][0]["source"]["pose_B"] is None and check_corpus(tmp_path / "c") == []
+    p = prepare.prepare(tmp_path / "c")
+    for u in p.utterances():  # every utterance serves the role of A only
+        assert p.roles(u) == (("speaker",) if u.speaker == "A" else ("listener",))
+
+
+def test_turns_from_voice_activity(tmp_path, recordings):
+    import soundfile as sf
+    src = recordings["src"]
+    t = np.arange(21 * 44100) / 44100
+    for a, spans in (("A", [(1, 4), (9, 12)]), ("B", [(5, 8), (13, 18)])):
+        on = np.any([(t >= s) & (t < e) for s, e in spans], axis=0)
+        sf.write(src / f"vad_{a}.wav", np.where(on, 0.3 * np.sin(2 * np.pi * 200 * t), 0) + 1e-3 * np.sin(t * 7000), 44100)
+    importers.import_session(tmp_path / "c", "s0", pose=recordings["pose"], audio={a: src / f"vad_{a}.wav" for a in "AB"})
+    corpus = load_corpus(tmp_path / "c")
+    got = [(u.speaker, round(u.start_frame * FRAME_TIME), round(u.end_frame * FRAME_TIME)) for u in corpus.session("s0").utterances]
+    assert got == [("A", 1, 4), ("B", 5, 8), ("A", 9, 12), ("B", 13, 18)]
+    source = corpus.meta["sessions"][0]["source"]
+    assert source["turns"] == "voice activity" and source["utterances"] is None
+    assert source["voice_activity"]["overlap"] == "louder" and source["voice_activity"]["min_turn_s"] == 1.0
+
+
+@pytest.mark.parametrize("how,problem,culprit", [
+    ("repeat", "repeats", "of_A.csv"),
+    ("short_pose", "less than one utterance", "of_A.csv"),
+    ("npz_array", "no array 'pose'", "flame.npz"),
+    ("rates", "must share one rate", "B.flac"),
+    ("empty", "is empty", "A.wav"),
+])
+def test_more_bad_input_is_one_line_naming_the_file(tmp_path, recordings, how, problem, culprit):
+    import soundfile as sf
+    src, kw = recordings["src"], {}
+    pose, audio, channel = dict(recordings["pose"]), dict(recordings["audio"]), {"A": 1, "B": "mean"}
+    if how == "repeat":
+        lines = pose["A"].read_text().splitlines()
+        lines[6] = lines[6].replace(lines[6].split(",")[2], lines[5].split(",")[2])
+        pose["A"].write_text("\n".join(lines) + "\n")
+    elif how == "short_pose":
+        pose["A"].write_text("\n".join(pose["A"].read_text().splitlines()[:20]) + "\n")  # 0.6 s
+    elif how == "npz_array":
+        np.savez(src / "flame.npz", shape=np.zeros((100, 3)))
+        pose, kw = {"A": src / "flame.npz"}, {"pose_format": "rotvec", "pose_fps": 25.0}
+    elif how == "rates":
+        sf.write(src / "B.flac", 0.3 * np.sin(np.arange(21 * 16000) / 10), 16000)
+    else:
+        channel = {"A": 0, "B": "mean"}  # channel 0 of A.wav is silent
+    with pytest.raises(HeadposeError, match=problem) as err:
+        importers.import_session(tmp_path / "corpus", "c", pose=pose, audio=audio, audio_channel=channel,
+                                 utterances=src / "turns.csv", speaker_names=NAMES, **kw)
+    assert "\n" not in str(err.value) and str(err.value).startswith(str(src / culprit))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["src"]
+
+
+def test_cli_paths_from_the_current_directory(tmp_path, recordings, monkeypatch, capsys):
+    """From a folder outside the repository: the second import adds to ./mine, check and prepare find it."""
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    monkeypatch.delenv("HEADPOSE_CORPUS", raising=False)
+    src = recordings["src"]
+    for sid in ("s0", "s1"):
+        argv = ["corpus", "import", "--out", "mine", "--session", sid, "--pose-b", str(src / "of_B.csv"),
+                "--audio-a", str(src / "A.wav"), "--audio-b", str(src / "B.flac"), "--channel-a", "1",
+                "--utterances", str(src / "turns.rttm"), "--speaker", "alice=A", "--speaker", "bob=B"]
+        assert main(argv) == 0, capsys.readouterr().err
+    assert [s.session_id for s in load_corpus(work / "mine").sessions] == ["s0", "s1"]
+    assert main(["corpus", "check", "mine"]) == 0
+    out = capsys.readouterr().out
+    assert "no problems" in out and "speaker_A" in out and "no data" in out
+    assert main(["corpus", "prepare", "mine"]) == 0 and (work / "mine" / "derived" / "prepared" / "prepared.json").is_file()
