@@ -27,7 +27,7 @@ from headpose_lib.core.rotation import euler_to_matrix
 from headpose_lib.evaluation.scene import Partner, Scene
 from headpose_lib.synthetic import face
 
-__all__ = ["Partner", "Scene", "render", "still", "video_html", "ffmpeg", "head_points", "face_direction"]
+__all__ = ["Partner", "Scene", "render", "still", "frame_at", "video_html", "ffmpeg", "head_points", "face_direction"]
 NOSE_MM = 60.0  # length of the face-direction line
 AUDIO_RATE = 48000  # the MP4's audio sample rate (the 16 kHz speech resampled by ffmpeg)
 CRF = 23            # H.264 quality (lower is better and larger)
@@ -93,6 +93,18 @@ def render(partners: list[Partner], audio: np.ndarray | None, out, fps=FPS, size
     return out
 
 
+def frame_at(partners: list[Partner], audio: np.ndarray | None, seconds: float, size=(960, 720),
+             exaggerate: float = 1.0, title: str = "", strip: bool = True, path=None) -> np.ndarray:
+    """The scene at `seconds` from the start, as RGB (H, W, 3) uint8."""
+    scene = Scene(partners, audio, fps=FPS, size=size, exaggerate=exaggerate, strip=strip, title=title)
+    j = int(round(seconds * FPS))
+    if not 0 <= j < scene.n_frames:
+        raise HeadposeError(path, f"{seconds} s is outside the clip (0 to {scene.seconds:.2f} s)")
+    img = scene.image(j)
+    scene.close()
+    return img
+
+
 def still(partners: list[Partner], audio: np.ndarray | None, seconds: float, out, size=(960, 720),
           exaggerate: float = 1.0, title: str = "", strip: bool = True, colours: int | None = None) -> Path:
     """Write the scene at `seconds` from the start as a PNG; `colours` quantises it to a palette, for small files."""
@@ -101,12 +113,7 @@ def still(partners: list[Partner], audio: np.ndarray | None, seconds: float, out
     out = Path(out)
     if out.suffix.lower() != ".png":
         raise HeadposeError(out, f"a still must be a .png file, not {out.suffix or '(no ending)'!r}")
-    scene = Scene(partners, audio, fps=FPS, size=size, exaggerate=exaggerate, strip=strip, title=title)
-    j = int(round(seconds * FPS))
-    if not 0 <= j < scene.n_frames:
-        raise HeadposeError(out, f"{seconds} s is outside the clip (0 to {scene.seconds:.2f} s)")
-    img = Image.fromarray(scene.image(j))
-    scene.close()
+    img = Image.fromarray(frame_at(partners, audio, seconds, size, exaggerate, title, strip, out))
     if colours:
         img = img.quantize(colors=colours, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
     with atomic_path(out) as tmp:
