@@ -38,3 +38,27 @@ def test_paper_tables_load_and_ratio():
     assert stats.as_array(t1).shape == (4, 2, 3)
     np.testing.assert_allclose(stats.ratio_table(t1, t1), 1.0)
     assert "ratio" in stats.format_side_by_side(t1, t1)
+
+
+SMOOTHER = (0.2, 1.0)  # notebooks 05, 06 and 08: prediction / corpus of Table 1's delta statistics, both sides
+
+
+def _in_band(ratio, band=SMOOTHER) -> bool:
+    """The notebooks' "smoother than the recording" claim on a (group, delta, axis) ratio table."""
+    return bool(np.isfinite(ratio).all() and band[0] < ratio.mean() < band[1]
+                and band[0] < ratio[:, 1].mean() < band[1])
+
+
+def test_smoother_than_the_recording_fails_for_a_dead_or_a_copied_prediction(tiny_corpus):
+    from headpose_lib.corpus.prepare import ensure_prepared
+    recorded = ensure_prepared(tiny_corpus).groups()  # group -> tracks (T, 3), normalised
+    corpus_t1 = stats.table1(recorded)
+    kernel = np.ones(9) / 9  # a live prediction: the recording through a 9-frame moving average
+    smoothed = {g: [np.stack([np.convolve(t[:, a], kernel, "valid") for a in range(3)], 1) for t in ts]
+                for g, ts in recorded.items()}
+    constant = {g: [np.repeat(t.mean(0, keepdims=True), len(t), 0) for t in ts] for g, ts in recorded.items()}
+    ratio = {name: stats.ratio_table(stats.table1(g), corpus_t1)
+             for name, g in (("smoothed", smoothed), ("constant", constant), ("copied", recorded))}
+    assert _in_band(ratio["smoothed"])
+    assert not _in_band(ratio["constant"]) and np.all(ratio["constant"] == 0)  # zero deltas: below the band
+    assert not _in_band(ratio["copied"]) and np.allclose(ratio["copied"], 1)  # the recording itself: at its top

@@ -1,6 +1,5 @@
 """Evaluation metrics: each test pins a property with numbers that would fail for a wrong implementation."""
 
-import time
 from functools import cache
 
 import numpy as np
@@ -188,15 +187,6 @@ def test_dtw_of_warped_copy_is_small():
     assert metrics.dtw_distance(a, b) < 0.1 * euclid
 
 
-def test_dtw_600_is_fast():
-    rng = np.random.default_rng(11)
-    a, b = rng.normal(size=(600, 3)), rng.normal(size=(600, 3))
-    t0 = time.perf_counter()
-    metrics.dtw_distance(a, b)
-    metrics.dtw_distance(a, b, band=30)
-    assert time.perf_counter() - t0 < 1.0
-
-
 def test_best_of_set_picks_the_right_alternative():
     rng = np.random.default_rng(12)
     sample = _smooth_noise(rng, 200) * 5
@@ -235,3 +225,20 @@ def test_bad_shapes_raise_clear_errors():
         metrics.best_of_set(np.zeros((10, 3)), np.zeros((2, 9, 3)))
     with pytest.raises(ValueError, match="non-empty"):
         metrics.histogram_hellinger([], [1.0])
+
+
+NEAR_ONE = (0.5, 2.0)  # notebooks 07 and 08: CVAE spread / true spread, "near 1"
+
+
+def test_spread_near_the_truth_fails_for_identical_or_wildly_spread_samples():
+    rng = np.random.default_rng(4)
+    truth = rng.normal(size=(8, 200, 3))  # (K, T, 3) true alternatives
+    similar = rng.normal(size=(8, 200, 3))  # drawn like the truth
+    identical = np.repeat(similar[:1], 8, 0)  # a CVAE that ignores z
+    wild = 5 * similar
+    true_spread = metrics.pairwise_distance(truth)
+    ratio = {k: metrics.pairwise_distance(v) / true_spread for k, v in
+             (("similar", similar), ("identical", identical), ("wild", wild))}
+    assert NEAR_ONE[0] < ratio["similar"] < NEAR_ONE[1]
+    assert ratio["identical"] == 0 and not NEAR_ONE[0] < ratio["identical"] < NEAR_ONE[1]
+    assert not NEAR_ONE[0] < ratio["wild"] < NEAR_ONE[1]

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import time
 from fractions import Fraction
 
 import numpy as np
@@ -91,9 +90,7 @@ def test_ten_minute_click_train_lands_on_its_exact_frame():
     clicks = np.arange(500, n_frames - 5, 1001)  # 36 click frames, the last at 9 min 45 s
     x = np.zeros(instants[-1] + F.HALF_WINDOW, np.float32)  # (9_600_000,) silence
     x[instants[clicks]] = 0.5  # one-sample clicks at the exact instants of motion frames `clicks`
-    start = time.perf_counter()
-    f = F.log_filterbank(x, n_frames=n_frames)  # (35964, 40)
-    assert time.perf_counter() - start < 6.0  # the fast path: > 100x real time even on a busy machine
+    f = F.log_filterbank(x, n_frames=n_frames)  # (35964, 40); its speed: bench/bench_features.py
     energy = f.sum(axis=1)  # (n_frames,)
     found = [c - 3 + int(np.argmax(energy[c - 3:c + 4])) for c in clicks]
     assert found == clicks.tolist()  # frame k, not a neighbour, from the first minute to the last
