@@ -37,6 +37,7 @@ notebooks: corpus
 		HEADPOSE_SAVE_MEDIA=1 $(VENV)/bin/papermill -k python3 --cwd notebooks "$$nb" "build/notebooks/$$(basename $$nb)"; \
 	done
 	@echo "trained models (for headpose predict):"; $(VENV)/bin/headpose models
+	@echo "videos (notebook 08, full length with sound):"; ls -1 build/videos/*.mp4
 
 unit: install
 	$(PY) -m pytest tests -q

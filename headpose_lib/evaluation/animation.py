@@ -81,10 +81,13 @@ def render(partners: list[Partner], audio: np.ndarray | None, out, fps=FPS, size
             for j in progress_bar(range(scene.n_frames), desc=f"render {out.name}", unit="frame",
                                   disable=None if progress else True):
                 proc.stdin.write(scene.frame(j).tobytes())
-            proc.stdin.close()
         except BrokenPipeError:
             pass  # ffmpeg stopped early: its message is read below
         finally:
+            try:
+                proc.stdin.close()  # also when interrupted: ffmpeg ends, and atomic_path removes its partial file
+            except BrokenPipeError:
+                pass
             err = proc.stderr.read().decode(errors="replace").strip()
             code = proc.wait()
             scene.close()
