@@ -17,7 +17,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from headpose_lib.core.conventions import FPS, FPS_DEN, FPS_NUM, SAMPLE_RATE, n_samples_for_frames
+from headpose_lib.core.conventions import FPS, FPS_DEN, FPS_NUM, SAMPLE_RATE, n_samples_for_frames, round_ratio
 from headpose_lib.core.errors import HeadposeError
 from headpose_lib.core.plotting import AXIS_NAMES, ROLE_COLOURS
 from headpose_lib.core.rotation import euler_to_matrix
@@ -98,12 +98,10 @@ def _body(actor: str | None) -> tuple[np.ndarray, np.ndarray]:
     tris += [np.stack([np.full(n, top), np.arange(n), np.roll(np.arange(n), -1)], 1)[:, ::-1],
              np.stack([np.full(n, bottom), (r - 1) * n + np.roll(np.arange(n), -1), (r - 1) * n + np.arange(n)], 1)[:, ::-1]]
     t = np.concatenate(tris)
-    c = v.mean(0)
-    tv = v[t]
+    tv = v[t]  # wind every triangle outwards from the body's axis
     nrm = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
     inward = np.einsum("fi,fi->f", nrm, tv.mean(1) - np.array([0.0, tv.mean(1)[:, 1].mean(), -10.0])) < 0
     t[inward] = t[inward][:, ::-1]
-    del c
     return v, t
 
 
@@ -126,8 +124,9 @@ class Scene:
         self.n_motion = min(len(t) for t in self.tracks)
         # video frame j shows time j / fps; the clip lasts as long as the shortest track
         self.n_frames = int(-(-self.n_motion * FPS_DEN * self.fps // FPS_NUM))  # ceil(n_motion / FPS * fps)
-        self.motion_index = np.minimum(
-            [int(round(Fraction(j) / self.fps * Fraction(FPS_NUM, FPS_DEN))) for j in range(self.n_frames)], self.n_motion - 1)
+        j = np.arange(self.n_frames, dtype=np.int64)  # motion frame round(j / fps * 59.94), in integers
+        self.motion_index = np.minimum(round_ratio(j * FPS_NUM * self.fps.denominator, FPS_DEN * self.fps.numerator),
+                                       self.n_motion - 1)
         self.size, self.exaggerate, self.title = (w, h), float(exaggerate), title
         self.audio = None if audio is None else np.asarray(audio, np.float32)
         if self.audio is not None and not np.isfinite(self.audio).all():
