@@ -11,7 +11,7 @@ export HEADPOSE_CORPUS
 # keep the two cores for the work itself: no oversubscription by BLAS or torch threads
 export OMP_NUM_THREADS ?= 2
 
-.PHONY: install corpus lab notebooks test unit nbval clean
+.PHONY: install corpus lab notebooks paper test unit nbval clean
 
 install: $(STAMP)
 
@@ -38,6 +38,11 @@ notebooks: corpus
 	done
 	@echo "trained models (for headpose predict):"; $(VENV)/bin/headpose models
 	@echo "videos (notebook 08, full length with sound):"; ls -1 build/videos/*.mp4
+
+# the paper's experiment at its scale (hours; resumable model by model): corpus, 11 models, results/paper/
+PAPER_CORPUS ?= data/paper
+paper: install
+	$(VENV)/bin/headpose paper --corpus "$(PAPER_CORPUS)" $(if $(COMMIT),--commit)
 
 unit: install
 	$(PY) -m pytest tests -q

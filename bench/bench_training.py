@@ -27,7 +27,12 @@ from headpose_lib.corpus.splits import ensure_splits
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models.blstm import BLSTM, BLSTMConfig
 from headpose_lib.models.registry import setup_utterances
-from headpose_lib.models.windows import WindowConfig, WindowSet, load_sequences, masked_mse
+from headpose_lib.models.windows import (
+    WindowConfig,
+    WindowSet,
+    load_sequences,
+    masked_mse,
+)
 from headpose_lib.synthetic.generator import ensure_corpus
 from headpose_lib.training.protocol import TrainConfig, train
 
@@ -85,7 +90,7 @@ def main(argv=None) -> None:
     frames = len(tr) * args.n_steps
     loops = {"today": (args.today_batch, None), "fast": (args.fast_batch, "bf16")}
     print(f"training windows {len(tr)} x n {args.n_steps} = {frames} frames per epoch; hidden {args.hidden}, "
-          f"k {args.span_k}, {args.threads} threads")
+          f"k {args.span_k}, {args.threads} threads", flush=True)
     epoch_seconds(tr, va, mcfg, args.fast_batch, "bf16")  # warm up both kernels once, untimed
     times = {k: [] for k in loops}
     for _ in range(args.repeats):

@@ -36,7 +36,11 @@ def _predict(args) -> None:
     """headpose predict"""
     from headpose_lib.app.predict import predict_file
     t0 = time.perf_counter()
-    written, rot = predict_file(args.speech, args.model, args.role, args.out, args.samples, args.seed,
+    model = args.model
+    if model.startswith("paper:"):  # a shipped model of results/paper/ by its short name
+        from headpose_lib.app.paper import resolve_model
+        model = resolve_model(model)
+    written, rot = predict_file(args.speech, from_cwd(model), args.role, args.out, args.samples, args.seed,
                                 _channel(args.channel), args.prior, progress=not args.quiet)
     print(f"wrote {rot.shape[1]} frames ({rot.shape[1] / FPS:.1f} s at 59.94 fps) of the {args.role}'s "
           f"head, {rot.shape[0]} sample(s), to {', '.join(map(str, written))} in {time.perf_counter() - t0:.2f} s")
@@ -101,7 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     pr = sub.add_parser("predict", help="head rotation at 59.94 fps from a speech recording")
     pr.add_argument("speech", type=Path, help="speech recording (WAV, FLAC or anything libsndfile reads; any rate)")
-    pr.add_argument("--model", type=Path, required=True, help="checkpoint (best.pt) from `headpose train` or the notebooks")
+    pr.add_argument("--model", required=True, help="checkpoint (best.pt) from `headpose train` or the notebooks, or a "
+                                                    "shipped model: paper:<setup> (BLSTM) or paper:<family>/<setup>")
     pr.add_argument("--role", choices=("speaker", "listener"), required=True,
                     help="the head of the person speaking, or of a listener responding to the speech")
     pr.add_argument("--out", type=Path, required=True, help="output file: .csv, .npz or .bvh (chosen by the ending)")
@@ -127,6 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--batch-size", type=int, default=32, help="windows per batch")
     tr.add_argument("--seed", type=int, default=0, help="seeds the initial weights and the shuffling")
     tr.set_defaults(func=_train)
+
+    from headpose_lib.app.paper import add_paper_parser
+    add_paper_parser(sub)
 
     mo = sub.add_parser("models", help="list the trained checkpoints of a corpus")
     mo.add_argument("--corpus", type=from_cwd, help="corpus folder (default: HEADPOSE_CORPUS, else data/synthetic)")

@@ -48,6 +48,8 @@ def _read(path: Path) -> tuple[np.ndarray, int]:
     except (sf.SoundFileError, RuntimeError, EOFError, ValueError) as e:
         detail = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
         detail = re.sub(r"^Error opening .*?: ", "", detail)  # soundfile repeats the path; we name it once
+        if "does not exist" in detail:  # libsndfile says so of an existing file it cannot decode (e.g. a bad MP3)
+            detail = "not a format libsndfile can decode"
         raise HeadposeError(path, f"cannot read audio: {detail}") from None
     return data, int(sr)
 

@@ -20,7 +20,8 @@ from headpose_lib.core.progress import progress as progress_bar
 from headpose_lib.core.seeding import set_seed
 from headpose_lib.training.checkpoint import class_name, load_checkpoint, save_checkpoint, to_plain, write_checkpoint
 
-PROTOCOL = ("lr", "lr_factor", "min_lr", "patience", "seed", "clip_grad", "rms_alpha")  # must match to resume a run
+PROTOCOL = ("lr", "lr_factor", "min_lr", "patience", "seed", "clip_grad", "rms_alpha", "autocast")  # must match to resume
+AUTOCAST = {"bf16": torch.bfloat16}  # TrainConfig.autocast -> the lower precision of the forward pass
 
 # The protocol of section 5, with the choices the paper leaves open made explicit:
 # - an epoch improves when its validation loss is strictly below the best so far, over all lr phases;
@@ -47,11 +48,15 @@ class TrainConfig:
     clip_grad: float | None = None  # max gradient norm; None = no clipping (the paper does not say it clips)
     rms_alpha: float = 0.9          # RMSprop decay: 0.9 as in Tieleman & Hinton [35] and Keras (torch: 0.99)
     prune: bool = True              # delete old epoch files, keeping the last and the best (enough to resume)
+    autocast: str | None = None     # "bf16": forward and loss under torch.autocast in bfloat16 (CPU matrix units);
+                                    # None: float32. Weights, gradients and RMSprop stay float32 either way
 
     def __post_init__(self):
         """Refuse settings the protocol cannot run with."""
         if not (self.lr > 0 and 0 < self.min_lr <= self.lr and self.lr_factor > 1 and self.patience >= 1):
             raise HeadposeError(None, f"need lr >= min_lr > 0, lr_factor > 1, patience >= 1; got {self}")
+        if self.autocast is not None and self.autocast not in AUTOCAST:
+            raise HeadposeError(None, f"autocast must be None or one of {sorted(AUTOCAST)}, got {self.autocast!r}")
         if self.max_epochs is not None and self.max_epochs < 1:
             raise HeadposeError(None, f"max_epochs must be None or >= 1, got {self.max_epochs}")
 
@@ -144,14 +149,15 @@ def _batch_size(batch) -> int:
     return first.shape[0] if first is not None and first.ndim else 1
 
 
-def _run_epoch(model, loss_fn, batches, device, optimizer=None, clip_grad=None, bar=None) -> dict:
+def _run_epoch(model, loss_fn, batches, device, optimizer=None, clip_grad=None, bar=None, autocast=None) -> dict:
     """One pass, training when an optimizer is given; the sample-weighted means of loss_fn's outputs."""
     sums, n = {}, 0  # tensors until the end, so a GPU is not synchronised every batch
     model.train(optimizer is not None)
     with torch.set_grad_enabled(optimizer is not None):
         for batch in batches:
             batch = to_device(batch, device)
-            out = loss_fn(model, batch)
+            with torch.autocast(device.type, dtype=AUTOCAST.get(autocast, torch.float32), enabled=autocast is not None):
+                out = loss_fn(model, batch)
             out = out if isinstance(out, dict) else {"loss": out}
             if optimizer is not None:
                 optimizer.zero_grad(set_to_none=True)
@@ -225,8 +231,8 @@ def train(model: nn.Module, loss_fn: Callable, train_batches: Callable, val_batc
         batches = _batches(train_batches, epoch)
         bar = progress_bar(desc=f"epoch {epoch + 1} (lr {lr:g})", total=len(batches) if hasattr(batches, "__len__")
                            else None, disable=None if progress else True, unit="batch")
-        tr = _run_epoch(model, loss_fn, batches, device, optimizer, config.clip_grad, bar)
-        va = _run_epoch(model, loss_fn, _batches(val_batches, epoch), device)
+        tr = _run_epoch(model, loss_fn, batches, device, optimizer, config.clip_grad, bar, config.autocast)
+        va = _run_epoch(model, loss_fn, _batches(val_batches, epoch), device, autocast=config.autocast)
         bar.set_postfix(train=f"{tr['loss']:.4g}", val=f"{va['loss']:.4g}")
         bar.close()
         for name, m in (("training", tr), ("validation", va)):

@@ -1,0 +1,260 @@
+"""`headpose paper` (`make paper`): the paper's experiment at its scale, resumable model by model, into results/paper/.
+
+It generates the `paper` profile corpus (3600 utterances), prepares it and caches its features, then trains
+the eleven models of Tables 2-4 (four single-actor BLSTMs and the two combined ones, the prior-motion
+models of Table 3, the CVAEs of Table 4) with the paper's window (n = 129, k = 9) and the full protocol of
+section 5, and scores each on the held-out test split as it lands. Every model's entry in results.json
+records its settings, the commit, the corpus fingerprint, a fingerprint of the training code and its wall
+time; a model whose entry matches the current settings, code and corpus, and whose shipped checkpoint is
+there, is not trained again. The shipped checkpoints (`results/paper/models/<family>-<setup>.pt`) hold
+float16 weights and what prediction needs, no optimizer state, and every number is computed from them.
+"""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+import json
+import subprocess
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from headpose_lib.app import paper_eval, paper_report
+from headpose_lib.core.atomic import write_text
+from headpose_lib.core.errors import HeadposeError
+from headpose_lib.core.paths import REPO_ROOT, corpus_dir
+from headpose_lib.corpus.load import load_corpus
+from headpose_lib.corpus.prepare import ensure_prepared, fingerprint
+from headpose_lib.corpus.splits import ensure_splits
+from headpose_lib.features.store import ensure_features
+from headpose_lib.models import cvae, prior_motion
+from headpose_lib.models.blstm import BLSTMConfig
+from headpose_lib.models.cvae import CVAEConfig
+from headpose_lib.models.prior_motion import PriorMotionConfig
+from headpose_lib.models.registry import SETUPS
+from headpose_lib.models.windows import WindowConfig
+from headpose_lib.training import cache
+from headpose_lib.training.checkpoint import load_checkpoint, write_checkpoint
+from headpose_lib.training.protocol import TrainConfig
+
+RESULTS = REPO_ROOT / "results" / "paper"
+FORMAT, VERSION = "headpose-paper-results", 1
+# the eleven models: Table 2 (and the two combined BLSTMs of section 7.1), Table 3, Table 4
+MODELS = ([("blstm", s) for s in SETUPS] + [("prior_motion", s) for s in prior_motion.SETUPS]
+          + [("cvae", s) for s in cvae.SETUPS])
+CODE = ("models/blstm.py", "models/prior_motion.py", "models/cvae.py", "models/windows.py", "training/protocol.py",
+        "training/cache.py", "features/filterbank.py", "features/store.py", "corpus/prepare.py", "corpus/splits.py")
+
+
+@dataclass(frozen=True)
+class PaperConfig:
+    """The sizes of the paper-scale run; the paper fixes n, k, n_prior, the latent and the protocol, not the rest."""
+
+    n_steps: int = 129            # window n (section 7: 129)
+    span_k: int = 9               # span k (section 7: 9)
+    train_hop: int = 8            # stride between training windows
+    n_hidden: int = 32            # LSTM units per direction and layer (not stated in the paper; REPORT.md says why)
+    n_layers: int = 2             # stacked BLSTM layers (Figure 2 shows a deep BLSTM)
+    n_motion_hidden: int = 16     # prior-motion BLSTM units (Figure 3)
+    n_prior: int = 45             # frames of prior motion (section 7.2)
+    n_latent: int = 3             # z dimensions (section 7.3)
+    n_encoder_hidden: int = 32    # CVAE encoder units
+    beta: float = 1.0             # KL weight
+    batch_size: int = 128         # windows per batch
+    autocast: str | None = "bf16"  # bfloat16 forward on the CPU's matrix units (bench/bench_training.py)
+    patience: int = 5             # section 5
+    max_epochs: int | None = None  # None: the protocol runs to its end (section 5); a cap only for tests
+    seed: int = 0
+    n_samples: int = 16           # CVAE samples per test utterance
+    n_alternatives: int = 16      # generator alternatives per test utterance (floor, ceiling, conditional mean)
+    n_boot: int = 200             # bootstrap resamples of the test utterances
+
+    def train_config(self) -> TrainConfig:
+        """The protocol of section 5, run to its end (no epoch cap)."""
+        return TrainConfig(patience=self.patience, max_epochs=self.max_epochs, seed=self.seed, autocast=self.autocast)
+
+    def training_settings(self) -> dict:
+        """The fields that define the trained models (not the evaluation's sample counts)."""
+        return {k: v for k, v in asdict(self).items() if k not in ("n_samples", "n_alternatives", "n_boot")}
+
+
+def code_fingerprint() -> str:
+    """A hash of the training code's syntax trees, docstrings and comments left out."""
+    h = hashlib.sha256()
+    for rel in CODE:
+        tree = ast.parse((REPO_ROOT / "headpose_lib" / rel).read_text())
+        for node in ast.walk(tree):
+            body = getattr(node, "body", None)
+            if isinstance(body, list) and body and isinstance(body[0], ast.Expr) and \
+                    isinstance(getattr(body[0], "value", None), ast.Constant) and isinstance(body[0].value.value, str):
+                node.body = body[1:] or [ast.Pass()]
+        h.update(ast.dump(tree).encode())
+    return h.hexdigest()[:16]
+
+
+def commit() -> str:
+    """The checkout's commit, with '+changes' when the working tree differs from it."""
+    def git(*a):
+        return subprocess.run(["git", *a], cwd=REPO_ROOT, capture_output=True, text=True).stdout.strip()
+    head = git("rev-parse", "--short=12", "HEAD") or "unknown"
+    return head + ("+changes" if git("status", "--porcelain", "--", "headpose_lib") else "")
+
+
+def ensure_paper_corpus(corpus, seed: int = 0) -> Path:
+    """The paper profile corpus at `corpus`, generated there first if the folder holds none."""
+    from headpose_lib.synthetic.generator import generate
+    root = corpus_dir(corpus)
+    if not (root / "corpus.json").is_file():
+        generate(root, "paper", seed)
+    return root
+
+
+def train_model(corpus, family: str, setup: str, cfg: PaperConfig, progress: bool = True):
+    """One model of the run, trained (or resumed, or loaded) through the checkpoint cache."""
+    tcfg = cfg.train_config()
+    if family == "blstm":
+        w = WindowConfig(n_steps=cfg.n_steps, span_k=cfg.span_k, hop=cfg.train_hop)
+        m = BLSTMConfig(n_hidden=cfg.n_hidden, n_layers=cfg.n_layers, span_k=cfg.span_k)
+        return cache.ensure_blstm(corpus, setup, w, m, tcfg, cfg.batch_size, progress)
+    if family == "prior_motion":
+        w = WindowConfig(n_steps=cfg.n_steps, span_k=1, hop=cfg.train_hop)
+        m = PriorMotionConfig(n_hidden=cfg.n_hidden, n_layers=cfg.n_layers, n_motion_hidden=cfg.n_motion_hidden,
+                              n_prior=cfg.n_prior)
+        return cache.ensure_prior_motion(corpus, setup, w, m, tcfg, cfg.batch_size, progress)
+    w = WindowConfig(n_steps=cfg.n_steps, span_k=cfg.span_k, hop=cfg.train_hop)
+    m = CVAEConfig(n_latent=cfg.n_latent, n_hidden=cfg.n_hidden, n_layers=cfg.n_layers,
+                   n_encoder_hidden=cfg.n_encoder_hidden, span_k=cfg.span_k)
+    return cache.ensure_cvae(corpus, setup, w, m, tcfg, cfg.batch_size, cfg.beta, progress)
+
+
+def ship(ckpt_path: Path, target: Path) -> Path:
+    """A small copy of a best.pt for results/: float16 weights, no optimizer state, loadable by load_model."""
+    ckpt = load_checkpoint(ckpt_path)
+    ckpt["state_dict"] = {k: v.half() if v.is_floating_point() else v for k, v in ckpt["state_dict"].items()}
+    ckpt["optimizer"] = None
+    ckpt.pop("rng", None)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    write_checkpoint(target, ckpt)
+    return target
+
+
+def model_path(out: Path, family: str, setup: str) -> Path:
+    """Where a shipped model lives."""
+    return out / "models" / f"{family}-{setup}.pt"
+
+
+def resolve_model(name: str, out: Path | None = None) -> Path:
+    """`paper:<setup>` (the BLSTM) or `paper:<family>/<setup>` as the path of a shipped checkpoint."""
+    out = RESULTS if out is None else out
+    spec = name.split(":", 1)[1]
+    family, setup = spec.split("/", 1) if "/" in spec else ("blstm", spec)
+    path = model_path(out, family, setup)
+    if (family, setup) not in MODELS:
+        raise HeadposeError(None, f"no paper model {name!r}: choose from "
+                                  f"{sorted(f'paper:{f}/{s}' for f, s in MODELS)} (or paper:<setup> for the BLSTM)")
+    if not path.is_file():
+        raise HeadposeError(path, f"the paper model {name} is not trained yet: run `make paper`")
+    return path
+
+
+def load_results(out: Path = RESULTS) -> dict:
+    """results.json, or an empty record of the current format."""
+    path = out / "results.json"
+    if not path.is_file():
+        return {"format": FORMAT, "version": VERSION, "models": {}}
+    res = json.loads(path.read_text())
+    if (res.get("format"), res.get("version")) != (FORMAT, VERSION):
+        raise HeadposeError(path, f"format {res.get('format')} version {res.get('version')}, expected {FORMAT} {VERSION}")
+    return res
+
+
+def save_results(res: dict, out: Path = RESULTS) -> None:
+    """Write results.json atomically."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_text(out / "results.json", json.dumps(res, indent=1, sort_keys=False, default=float) + "\n")
+
+
+def is_current(entry: dict | None, cfg: PaperConfig, corpus_fp: str, code_fp: str, path: Path) -> bool:
+    """Whether a model's recorded entry still stands for the current settings, corpus and code."""
+    return bool(entry) and path.is_file() and entry.get("settings") == cfg.training_settings() \
+        and entry.get("corpus_fingerprint") == corpus_fp and entry.get("code_fingerprint") == code_fp
+
+
+def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only: list[str] | None = None,
+        evaluate: bool = True, progress: bool = True, on_model=None) -> dict:
+    """Train every model not yet current, score each as it lands, then write the whole evaluation and report."""
+    root = ensure_paper_corpus(corpus or REPO_ROOT / "data" / "paper", cfg.seed)
+    prepared, store, split = ensure_prepared(root), ensure_features(root), ensure_splits(root)
+    corpus_fp, code_fp = fingerprint(load_corpus(root)), code_fingerprint()
+    res = load_results(out)
+    res["corpus"] = {"path": str(root), "fingerprint": corpus_fp, "splits": split.counts()}
+    todo = [(f, s) for f, s in MODELS if only is None or f"{f}/{s}" in only or s in only]
+    t_run, done = time.perf_counter(), 0
+    for family, setup in todo:
+        key, path = f"{family}/{setup}", model_path(out, family, setup)
+        if is_current(res["models"].get(key), cfg, corpus_fp, code_fp, path):
+            print(f"{key}: current (trained in {res['models'][key]['wall_s'] / 60:.1f} min), not trained again")
+            continue
+        left = len([m for m in todo if not is_current(res["models"].get(f"{m[0]}/{m[1]}"), cfg, corpus_fp, code_fp,
+                                                        model_path(out, *m))])
+        eta = (time.perf_counter() - t_run) / done * left if done else None
+        print(f"== {key}: training ({left} models to go" + (f", about {eta / 60:.0f} min left)" if eta else ")"), flush=True)
+        t0 = time.perf_counter()
+        _, ckpt = train_model(root, family, setup, cfg, progress)
+        wall = time.perf_counter() - t0
+        ship(Path(ckpt["path"]), path)
+        h = ckpt["history"]
+        res["models"][key] = {
+            "family": family, "setup": setup, "role": SETUPS[setup][0], "settings": cfg.training_settings(),
+            "commit": commit(), "corpus_fingerprint": corpus_fp, "code_fingerprint": code_fp, "wall_s": round(wall, 1),
+            "train_seconds": round(sum(r["seconds"] for r in h), 1), "epochs": len(h),
+            "best_epoch": int(np.argmin([r["val_loss"] for r in h])) + 1, "best_val_loss": float(ckpt["val_loss"]),
+            "stopped": ckpt.get("training", {}).get("stopped"), "train_windows_per_epoch": None,
+            "checkpoint": str(path.relative_to(out)), "checkpoint_bytes": path.stat().st_size,
+            "run_folder": Path(ckpt["path"]).parent.name,
+            "test": paper_eval.score_model(root, prepared, store, split, family, setup, path, cfg),
+        }
+        res["models"][key]["train_windows_per_epoch"] = paper_eval.windows_per_epoch(prepared, split, family, setup, cfg)
+        save_results(res, out)
+        done += 1
+        print(f"{key}: {len(h)} epochs in {wall / 60:.1f} min, best validation loss {ckpt['val_loss']:.4f}", flush=True)
+        if on_model is not None:
+            on_model(key, res)
+    if evaluate and all(model_path(out, f, s).is_file() for f, s in MODELS):
+        res["evaluation"] = paper_eval.evaluate_all(root, prepared, store, split,
+                                                    {m: model_path(out, *m) for m in MODELS}, cfg)
+        res["evaluated_at_commit"] = commit()
+        save_results(res, out)
+        paper_report.write_report(res, out)
+    return res
+
+
+def add_paper_parser(subparsers) -> None:
+    """Register `headpose paper`."""
+    p = subparsers.add_parser("paper", help="the paper's experiment at its scale: corpus, 11 models, results/paper/")
+    p.add_argument("--corpus", type=Path, default=REPO_ROOT / "data" / "paper", help="paper corpus folder (made if missing)")
+    p.add_argument("--out", type=Path, default=RESULTS, help="results folder")
+    p.add_argument("--only", nargs="*", help="train only these models (family/setup or setup)")
+    p.add_argument("--commit", action="store_true", help="git commit results/paper after each model lands")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_paper)
+
+
+def _commit_results(out: Path, message: str) -> None:
+    """Commit the results folder alone, in the repository that holds it (other staged changes stay staged)."""
+    out = Path(out).resolve()
+    subprocess.run(["git", "add", "--", str(out)], cwd=out, check=False)
+    subprocess.run(["git", "commit", "-q", "-m", message, "--", str(out)], cwd=out, check=False)
+
+
+def _paper(args) -> None:
+    """headpose paper"""
+    hook = (lambda key, res: _commit_results(args.out, f"results/paper: {key} at the paper's scale "
+                                                       f"({res['models'][key]['wall_s'] / 60:.0f} min)")) if args.commit else None
+    res = run(args.corpus, args.out, only=args.only, progress=not args.quiet, on_model=hook)
+    if args.commit and "evaluation" in res:
+        _commit_results(args.out, "results/paper: evaluation and REPORT.md")
+    print(f"results in {args.out / 'results.json'}" + (f" and {args.out / 'REPORT.md'}" if "evaluation" in res else ""))

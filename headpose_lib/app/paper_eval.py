@@ -1,0 +1,199 @@
+"""The numbers of results/paper/: each shipped model on the test split, and notebook 08's summary with intervals.
+
+All on the held-out test utterances, in normalised units unless a name says degrees. Intervals are 95%
+bootstrap intervals over the test utterances (resampled with replacement within each group). The floor is
+the MSE of the generator's conditional mean E[motion | speech], estimated from K true alternatives
+(`truth.floor_mse`); the conditional mean's own delta statistics are those of the mean of the K
+alternatives, which keeps 1/K of the unexplained variance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from headpose_lib.corpus import stats
+from headpose_lib.corpus.load import load_corpus
+from headpose_lib.evaluation import metrics, scoring
+from headpose_lib.models import cvae, prior_motion
+from headpose_lib.models.registry import SETUPS, setup_utterances
+from headpose_lib.models.windows import WindowConfig, predict_utterance, window_starts
+from headpose_lib.synthetic import truth
+from headpose_lib.training.cache import load_model
+
+_ALTS: dict = {}  # (corpus, group, k) -> alternatives per test utterance, drawn once per process
+
+
+def groups_of(setup: str) -> list[str]:
+    """The table groups a setup's model predicts."""
+    role, actors = SETUPS[setup]
+    return [f"{role}_{a}" for a in actors]
+
+
+def windows_per_epoch(prepared, split, family: str, setup: str, cfg) -> int:
+    """Training windows per epoch of a model (the paper's 7e4-3e5 range is the target)."""
+    w = WindowConfig(n_steps=cfg.n_steps, span_k=1 if family == "prior_motion" else cfg.span_k, hop=cfg.train_hop)
+    return int(sum(len(window_starts(u.n_frames, w)) for u in setup_utterances(split.of("train"), setup)
+                   if prepared.usable(u, SETUPS[setup][0])))
+
+
+def alternatives(corpus, prepared, test, group: str, k: int) -> list[np.ndarray]:
+    """The generator's K alternatives (k, T, 3) of each test utterance of a group."""
+    key = (str(corpus.root), group, k)
+    if key not in _ALTS:
+        role = group.split("_")[0]
+        by_id = truth.alternatives_by_utterance(corpus, prepared, test, role, k)
+        _ALTS[key] = [by_id[u.utt_id] for u in test]
+    return _ALTS[key]
+
+
+def predict(family: str, model, ckpt: dict, prepared, u, features: np.ndarray, n_samples: int, seed: int,
+            removed) -> np.ndarray:
+    """Predictions (S, T, 3) of one test utterance: S = 1 but for CVAE samples."""
+    w = WindowConfig(**ckpt["extra"]["window"])
+    if family == "blstm":
+        return predict_utterance(model, features, w)[0][None]
+    if family == "prior_motion":
+        s = prior_motion.start_motion(prepared, u, ckpt["extra"]["role"], model.config.n_prior, removed)
+        return prior_motion.rollout(model, features, s, w.n_steps)[0][None]
+    return cvae.sample_utterance(model, features, w, n_samples, scoring.utterance_seed(seed, u))[0]
+
+
+def boot(per_utt_num: np.ndarray, per_utt_den: np.ndarray, n_boot: int, seed: int = 0) -> list[float]:
+    """95% bootstrap interval of sum(num) / sum(den) over utterances."""
+    r = np.random.default_rng(seed)
+    idx = r.integers(0, len(per_utt_num), (n_boot, len(per_utt_num)))
+    vals = per_utt_num[idx].sum(1) / per_utt_den[idx].sum(1)
+    return [float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))]
+
+
+def score_model(root, prepared, store, split, family: str, setup: str, path, cfg) -> dict:
+    """One shipped model on its groups' test utterances: MSE against the mean pose and the floor, its Table."""
+    corpus = load_corpus(root)
+    model, ckpt = load_model(path)
+    torch.manual_seed(0)
+    role = SETUPS[setup][0]
+    removed = prior_motion.removed_frames(prepared)
+    train = split.of("train")
+    out = {"groups": {}}
+    sq = {"model": [], "mean pose": [], "floor": []}
+    frames = []
+    for g in groups_of(setup):
+        test = [u for u in setup_utterances(split.of("test"), g) if prepared.usable(u, role)]
+        if not test:
+            out["groups"][g] = {"n_test": 0, "note": "no test utterances"}
+            continue
+        mean = np.concatenate([prepared.track(v, role) for v in setup_utterances(train, g)
+                               if prepared.usable(v, role)]).mean(0)  # (3,)
+        true = [prepared.track(u, role) for u in test]
+        preds = [predict(family, model, ckpt, prepared, u, store.utterance(u), cfg.n_samples, cfg.seed, removed)
+                 for u in test]
+        alts = alternatives(corpus, prepared, test, g, cfg.n_alternatives) if corpus.synthetic else None
+        k = cfg.n_alternatives
+        first = len(frames)
+        for p, t, i in zip(preds, true, range(len(test))):
+            sq["model"].append(((p[0] - t) ** 2).sum())
+            sq["mean pose"].append(((mean - t) ** 2).sum())
+            if alts is not None:
+                sq["floor"].append(((alts[i].mean(0) - t) ** 2).sum() * k / (k + 1))
+            frames.append(t.size)
+        n_g = sum(frames[first:])
+        out["groups"][g] = {"n_test": len(test), "table": stats.table1({g: [p[0] for p in preds]})[g],
+                            "mse": float(sum(sq["model"][first:]) / n_g),
+                            "mean_pose_mse": float(sum(sq["mean pose"][first:]) / n_g),
+                            "floor_mse": float(sum(sq["floor"][first:]) / n_g) if alts is not None else None,
+                            "speed_deg_s": float(np.mean([np.linalg.norm(metrics.velocity(p[0] * prepared.std), axis=1).mean()
+                                                          for p in preds]))}
+        if family == "cvae" and alts is not None:
+            out["groups"][g]["spread_over_true"] = float(np.mean([metrics.pairwise_distance(p) / metrics.pairwise_distance(a)
+                                                                  for p, a in zip(preds, alts)]))
+            out["groups"][g]["mean_of_samples_mse"] = float(np.mean(np.concatenate(
+                [(p.mean(0) - t) ** 2 for p, t in zip(preds, true)])))
+    if not frames:
+        return {**out, "note": "no test utterances for this setup"}
+    n = np.asarray(frames, float)
+    m, mp = np.asarray(sq["model"]), np.asarray(sq["mean pose"])
+    out["mse"] = float(m.sum() / n.sum())
+    out["mse_ci"] = boot(m, n, cfg.n_boot)
+    out["mean_pose_mse"] = float(mp.sum() / n.sum())
+    out["over_mean_pose"] = float(m.sum() / mp.sum())
+    out["over_mean_pose_ci"] = boot(m, mp, cfg.n_boot)
+    if sq["floor"]:
+        f = np.asarray(sq["floor"])
+        out["floor_mse"] = float(f.sum() / n.sum())
+        out["over_floor"] = float(m.sum() / f.sum())
+        out["over_floor_ci"] = boot(m, f, cfg.n_boot)
+    return out
+
+
+def recorded_tables(root, prepared, split, k: int) -> dict:
+    """Table 1 of the whole corpus, of the recorded test utterances, and of the conditional mean on them."""
+    corpus = load_corpus(root)
+    out = {"corpus": stats.table1(prepared.groups()), "test_recorded": {}, "test_conditional_mean": {},
+           "test_true_alternative": {}, "n_test": {}}
+    for g in stats.GROUPS:
+        role = g.split("_")[0]
+        test = [u for u in setup_utterances(split.of("test"), g) if prepared.usable(u, role)]
+        out["n_test"][g] = len(test)
+        if not test:
+            continue
+        out["test_recorded"].update(stats.table1({g: [prepared.track(u, role) for u in test]}))
+        if corpus.synthetic:
+            alts = alternatives(corpus, prepared, test, g, k)
+            out["test_conditional_mean"].update(stats.table1({g: [a.mean(0) for a in alts]}))
+            out["test_true_alternative"].update(stats.table1({g: [a[0] for a in alts]}))
+    return out
+
+
+def summary_with_intervals(root, prepared, store, split, paths: dict, cfg) -> dict:
+    """Notebook 08's summary on the paper models ((family, setup) -> checkpoint), bootstrap-able metrics with 95% intervals."""
+    corpus = load_corpus(root)
+    models = {"BLSTM": {}, "prior motion": {}, "CVAE": {}}
+    fam = {"BLSTM": "blstm", "prior motion": "prior_motion", "CVAE": "cvae"}
+    for row, setups in scoring.TABLE_SETUPS.items():
+        for s in set(setups.values()):
+            models[row][s] = load_model(paths[(fam[row], s)])[0]
+    models["window"] = WindowConfig(n_steps=cfg.n_steps, span_k=cfg.span_k, hop=cfg.train_hop)
+    test = split.of("test")
+    ts = scoring.build_test_set(corpus, prepared, store, test, cfg.n_alternatives)
+    rows_from = scoring.predictors(models, prepared, store, split.of("train"), cfg.n_samples, cfg.seed)
+    table = stats.table1(prepared.groups())
+    result = {}
+    for role, groups in scoring.ROLE_GROUPS.items():
+        floor, rows = scoring.mse_floor(ts, groups), {}
+        preds_all = {}
+        for name, for_group in rows_from.items():
+            preds = scoring.run_predictor(for_group, ts, groups)
+            if preds:
+                preds_all[name] = preds
+                rows[name] = scoring.score(preds, ts, floor, table)
+        if ts.alternatives is not None:
+            preds_all["true alternative"] = scoring.ceiling_predictions(ts, groups)
+            rows["true alternative"] = scoring.score(preds_all["true alternative"], ts, floor, table)
+            rows["true alternative"].pop("spread / true", None)
+        r = np.random.default_rng(cfg.seed)
+        draws = []
+        for _ in range(cfg.n_boot):
+            pick = {g: r.integers(0, len(ts.utts[g]), len(ts.utts[g])) for g in groups if ts.utts[g]}
+            sub = scoring.TestSet({g: [ts.utts[g][i] for i in ix] for g, ix in pick.items()},
+                                  {g: [ts.true[g][i] for i in ix] for g, ix in pick.items()},
+                                  {g: [ts.speaker[g][i] for i in ix] for g, ix in pick.items()}, ts.features, None,
+                                  ts.std_deg)
+            draws.append({name: scoring.score({g: [p[g][i] for i in ix] for g, ix in pick.items() if g in p}, sub,
+                                              floor, table) for name, p in preds_all.items()})
+        result[role] = {}
+        for name, row in rows.items():
+            result[role][name] = {}
+            for metric, value in row.items():
+                vals = [d[name][metric] for d in draws if metric in d[name] and np.isfinite(d[name][metric])]
+                ci = [float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))] if len(vals) > 10 else None
+                result[role][name][metric] = {"value": float(value), "ci": ci}
+    return result
+
+
+def evaluate_all(root, prepared, store, split, paths: dict, cfg) -> dict:
+    """The whole evaluation of the run: recorded tables, the summary with intervals."""
+    return {"tables": recorded_tables(root, prepared, split, cfg.n_alternatives),
+            "summary": summary_with_intervals(root, prepared, store, split, paths, cfg),
+            "settings": {"n_samples": cfg.n_samples, "n_alternatives": cfg.n_alternatives, "n_boot": cfg.n_boot}}
+

@@ -1,0 +1,246 @@
+"""results/paper/REPORT.md and its figures, written from results.json alone: our tables beside the paper's, claim by claim."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from headpose_lib.core.atomic import atomic_path, write_text
+from headpose_lib.core.conventions import AXES
+from headpose_lib.core.paper import load_paper_tables
+from headpose_lib.corpus import stats
+
+TABLES = {"blstm": ("table2_blstm", "Table 2 (BLSTM)"), "prior_motion": ("table3_prior_motion", "Table 3 (prior motion)"),
+          "cvae": ("table4_cvae", "Table 4 (CVAE)")}
+PAPER_SETUPS = {  # which of our models fills each group of the paper's table
+    "blstm": {g: g for g in stats.GROUPS},
+    "prior_motion": {"speaker_A": "speaker_A", "speaker_B": "speaker_B", "listener_A": "listener_AB",
+                     "listener_B": "listener_AB"},
+    "cvae": {"speaker_A": "speaker_AB", "speaker_B": "speaker_AB", "listener_A": "listener_AB",
+             "listener_B": "listener_AB"},
+}
+
+
+def family_table(res: dict, family: str) -> dict | None:
+    """Our Table 2, 3 or 4: each group from the model the paper used for it; None until those models exist."""
+    out = {}
+    for g, s in PAPER_SETUPS[family].items():
+        entry = res["models"].get(f"{family}/{s}")
+        if entry is None or "table" not in entry["test"]["groups"].get(g, {}):
+            return None
+        out[g] = entry["test"]["groups"][g]["table"]
+    return out
+
+
+def mean_abs_log(table: dict, reference: dict) -> float:
+    """Mean |log ratio| of a table's cells to a reference table's (0 = the same deltas)."""
+    return float(np.abs(np.log(stats.ratio_table(table, reference))).mean())
+
+
+def md_table(ours: dict, ref: dict, paper: dict, paper_ref: dict, title: str) -> list[str]:
+    """Markdown rows: ours, our ratio to the recorded test utterances, the paper's, and the paper's ratio."""
+    a, r, p, pr = (stats.as_array(t) for t in (ours, ref, paper, paper_ref))
+    lines = [f"**{title}** (normalised units per frame; ratio = prediction / recorded)", "",
+             "| group | delta | axis | ours | recorded test | ours / recorded | paper | paper / paper's Table 1 |",
+             "|---|---|---|---|---|---|---|---|"]
+    for gi, g in enumerate(stats.GROUPS):
+        for di, d in enumerate(("delta1", "delta2")):
+            for k, ax in enumerate(AXES):
+                lines.append(f"| {g} | {d} | {ax} | {a[gi, di, k]:.3f} | {r[gi, di, k]:.3f} | "
+                             f"{a[gi, di, k] / r[gi, di, k]:.2f} | {p[gi, di, k]:.2f} | {p[gi, di, k] / pr[gi, di, k]:.2f} |")
+    return lines + [""]
+
+
+def claims(res: dict) -> list[tuple[str, str, str]]:
+    """(claim, holds / does not hold / not measured, the numbers) for each claim of the paper and goal of ours."""
+    out = []
+    m = res["models"]
+    ref = res.get("evaluation", {}).get("tables", {}).get("test_recorded")
+    cond = res.get("evaluation", {}).get("tables", {}).get("test_conditional_mean")
+
+    def verdict(ok):
+        return "holds" if ok else "does not hold"
+
+    m = {k: e for k, e in m.items() if "mse" in e["test"]}  # models with test utterances
+    speakers = [k for k, e in m.items() if e["role"] == "speaker"]
+    if speakers:
+        worst = max(speakers, key=lambda k: m[k]["test"]["over_mean_pose_ci"][1])
+        ok = all(m[k]["test"]["over_mean_pose_ci"][1] < 1 for k in speakers)
+        out.append(("Every speaker model beats the mean pose on held-out utterances (section 7; our goal)", verdict(ok),
+                    ", ".join(f"{k} {m[k]['test']['over_mean_pose']:.2f} [{m[k]['test']['over_mean_pose_ci'][0]:.2f}, "
+                              f"{m[k]['test']['over_mean_pose_ci'][1]:.2f}]" for k in speakers) + f" (MSE / mean pose; worst {worst})"))
+    listeners = [k for k, e in m.items() if e["role"] == "listener"]
+    if listeners:
+        ok = all(m[k]["test"]["over_mean_pose_ci"][1] < 1 for k in listeners)
+        out.append(("The listener's head motion is predicted from the speaker's speech (abstract): every listener model "
+                    "beats the mean pose", verdict(ok),
+                    ", ".join(f"{k} {m[k]['test']['over_mean_pose']:.2f} [{m[k]['test']['over_mean_pose_ci'][0]:.2f}, "
+                              f"{m[k]['test']['over_mean_pose_ci'][1]:.2f}]" for k in listeners) + " (MSE / mean pose)"))
+    sb = [k for k in ("blstm/speaker_A", "blstm/speaker_B") if k in m and "over_floor" in m[k]["test"]]
+    if sb:
+        out.append(("Speaker BLSTM test MSE at most 1.1 times the best achievable (our goal)",
+                    verdict(all(m[k]["test"]["over_floor"] <= 1.1 for k in sb)),
+                    ", ".join(f"{k} {m[k]['test']['over_floor']:.2f} [{m[k]['test']['over_floor_ci'][0]:.2f}, "
+                              f"{m[k]['test']['over_floor_ci'][1]:.2f}]" for k in sb) + " (MSE / floor)"))
+    if all(k in m for k in ("blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB")) and all(
+            "mse" in m[f"blstm/{s}"]["test"]["groups"].get(s, {}) and "mse" in m["blstm/speaker_AB"]["test"]["groups"].get(s, {})
+            for s in ("speaker_A", "speaker_B")):
+        single = sum(m[f"blstm/{s}"]["test"]["groups"][s]["mse"] for s in ("speaker_A", "speaker_B"))
+        comb = sum(m["blstm/speaker_AB"]["test"]["groups"][s]["mse"] for s in ("speaker_A", "speaker_B"))
+        out.append(("A BLSTM works better for a single actor than for both (section 4.1)", verdict(single < comb),
+                    f"summed MSE over speaker A and B test groups: single-actor models {single:.3f}, combined model {comb:.3f}"))
+    blstm = family_table(res, "blstm")
+    if blstm and cond:
+        sp = stats.as_array(blstm)[:2] / stats.as_array(cond)[:2]  # (2 speaker groups, 2 deltas, 3 axes)
+        n_ok = int((np.abs(sp - 1) <= 0.25).sum())
+        out.append(("The speaker BLSTM's delta statistics are within 25% of the conditional mean's in at least 8 of "
+                    "12 speaker cells (our goal)", verdict(n_ok >= 8), f"{n_ok} of 12 cells; ratios "
+                    + ", ".join(f"{v:.2f}" for v in sp.ravel())))
+    if ref:
+        fams = {f: family_table(res, f) for f in TABLES}
+        for f, t in fams.items():
+            if t is None:
+                continue
+            r = stats.ratio_table(t, ref)
+            out.append((f"{TABLES[f][1]}: predictions a little smoother than the recorded motion (section 7)",
+                        verdict(0.2 <= np.median(r) < 1), f"median ratio to the recorded test utterances "
+                        f"{np.median(r):.2f}; {int((r < 1).sum())} of 24 cells below 1; range {r.min():.2f}-{r.max():.2f}"))
+        if fams["prior_motion"] is not None:
+            r = stats.ratio_table(fams["prior_motion"], ref)
+            out.append(("Prior motion: smoother still with the combined listener model (section 7.2)",
+                        verdict(np.median(r[2:]) < np.median(r[:2])),
+                        f"median ratio speakers {np.median(r[:2]):.2f}, listeners (combined model) {np.median(r[2:]):.2f}"))
+        if all(t is not None for t in fams.values()):
+            d = {f: mean_abs_log(t, ref) for f, t in fams.items()}
+            out.append(("The CVAE's delta statistics are the closest to the corpus (section 7.3)",
+                        verdict(min(d, key=d.get) == "cvae"),
+                        "mean |log ratio| to the recorded test utterances: " + ", ".join(f"{f} {v:.2f}" for f, v in d.items())))
+    return out
+
+
+def figure_ratios(res: dict, path: Path) -> Path | None:
+    """Heatmaps of Tables 2-4 / the recorded test Table 1, ours above the paper's own ratios."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    ref = res.get("evaluation", {}).get("tables", {}).get("test_recorded")
+    if not ref:
+        return None
+    paper = load_paper_tables()
+    fig, axes = plt.subplots(2, 3, figsize=(13, 5.5), constrained_layout=True)
+    for j, (f, (key, title)) in enumerate(TABLES.items()):
+        ours = family_table(res, f)
+        for i, (tab, who) in enumerate(((ours, ref), (paper[key], paper["table1_corpus"]))):
+            ax = axes[i, j]
+            if tab is None:
+                ax.set_axis_off()
+                continue
+            r = stats.ratio_table(tab, who).reshape(4, 6)  # (group, delta x axis)
+            im = ax.imshow(np.log2(r), cmap="RdBu_r", vmin=-2, vmax=2)
+            for (a, b), v in np.ndenumerate(r):
+                ax.text(b, a, f"{v:.2f}", ha="center", va="center", fontsize=7)
+            ax.set_xticks(range(6), [f"d{d} {x}" for d in (1, 2) for x in AXES], fontsize=8)
+            ax.set_yticks(range(4), stats.GROUPS, fontsize=8)
+            ax.set_title(f"{title}, {'ours (paper scale)' if i == 0 else 'the paper'}", fontsize=9)
+    fig.colorbar(im, ax=axes, label="log2(prediction / recorded)")
+    fig.suptitle("Delta statistics of the predictions relative to the recorded motion: blue is smoother, red rougher")
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=90, format="png")
+    plt.close(fig)
+    return path
+
+
+def figure_mse(res: dict, path: Path) -> Path | None:
+    """Test MSE of every model over its best achievable (the floor), with the mean pose beside it."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    rows = [(k, e["test"]) for k, e in res["models"].items() if "over_floor" in e["test"]]
+    if not rows:
+        return None
+    fig, ax = plt.subplots(figsize=(10, 3.8), constrained_layout=True)
+    x = np.arange(len(rows))
+    v = np.array([t["over_floor"] for _, t in rows])
+    ci = np.array([t["over_floor_ci"] for _, t in rows])
+    ax.bar(x - 0.2, v, 0.4, yerr=[v - ci[:, 0], ci[:, 1] - v], capsize=3, label="model")
+    ax.bar(x + 0.2, [t["mean_pose_mse"] / t["floor_mse"] for _, t in rows], 0.4, color="tab:grey", label="mean pose")
+    ax.axhline(1, color="k", lw=1, ls="--", label="best achievable (conditional mean)")
+    ax.set_xticks(x, [k.replace("/", "\n") for k, _ in rows], fontsize=8)
+    ax.set_ylabel("test MSE / best achievable")
+    ax.set_title("Paper scale: test MSE over the best achievable error (95% bootstrap intervals over test utterances)")
+    ax.legend(fontsize=8)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=90, format="png")
+    plt.close(fig)
+    return path
+
+
+WHY = """Why these sizes. The paper fixes the window (n = 129, k = 9), the prior (45 frames), the latent (3) and the
+protocol (RMSprop, patience 5, learning rate divided by 10 down to 1e-5, no epoch cap), not the width, the training
+hop or the batch. On two CPU cores the protocol's 20-40 epochs must fit 40 minutes a model, which bounds the
+work of one epoch: 32 units per direction (the cost of an LSTM grows with the square of its width; 128 units cost
+about 4 times 64 and 14 times 32), a hop of 8 frames (about 46k windows a single-actor epoch and 92k a combined
+one, so only the combined setups reach the paper's 7e4-3e5 examples per epoch), and batches of 128 windows under
+bfloat16 autocast, which `bench/bench_training.py` measures against the notebooks' float32 batch of 32 and
+`bench/bench_autocast.py` checks for the same validation loss. The wall time of every model is in the table."""
+
+
+def write_report(res: dict, out: Path) -> Path:
+    """REPORT.md and the figures beside it."""
+    paper = load_paper_tables()
+    figs = [p for p in (figure_ratios(res, out / "delta_ratios.png"), figure_mse(res, out / "mse_over_floor.png")) if p]
+    lines = ["# Results at the paper's scale", "",
+             f"Written by `make paper` (`headpose paper`) from `results.json`; corpus `{res['corpus']['path']}` "
+             f"(fingerprint {res['corpus']['fingerprint'][:12]}, splits {res['corpus']['splits']}).", "",
+             "## Models", "",
+             "| model | epochs | wall (min) | windows / epoch | best val | test MSE [95%] | / mean pose [95%] | / best achievable [95%] | size (kB) | commit |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for k, e in res["models"].items():
+        t = e["test"]
+        if "mse" not in t:
+            lines.append(f"| {k} | {e['epochs']} | {e['wall_s'] / 60:.1f} | {e['train_windows_per_epoch']} | "
+                         f"{e['best_val_loss']:.4f} | no test utterances | - | - | {e['checkpoint_bytes'] / 1024:.0f} | {e['commit']} |")
+            continue
+        fl = f"{t['over_floor']:.2f} [{t['over_floor_ci'][0]:.2f}, {t['over_floor_ci'][1]:.2f}]" if "over_floor" in t else "-"
+        lines.append(f"| {k} | {e['epochs']} | {e['wall_s'] / 60:.1f} | {e['train_windows_per_epoch']} | {e['best_val_loss']:.4f} | "
+                     f"{t['mse']:.3f} [{t['mse_ci'][0]:.3f}, {t['mse_ci'][1]:.3f}] | {t['over_mean_pose']:.2f} "
+                     f"[{t['over_mean_pose_ci'][0]:.2f}, {t['over_mean_pose_ci'][1]:.2f}] | {fl} | "
+                     f"{e['checkpoint_bytes'] / 1024:.0f} | {e['commit']} |")
+    first = next(iter(res["models"].values()), None)
+    if first:
+        lines += ["", "Settings: " + ", ".join(f"{k} = {v}" for k, v in first["settings"].items()), "", WHY, ""]
+    tables = res.get("evaluation", {}).get("tables", {})
+    if tables.get("test_recorded"):
+        lines += ["## Tables 2-4 beside the paper's", ""]
+        for f, (key, title) in TABLES.items():
+            ours = family_table(res, f)
+            if ours:
+                lines += md_table(ours, tables["test_recorded"], paper[key], paper["table1_corpus"], title)
+        if tables.get("test_conditional_mean"):
+            lines += md_table(tables["test_conditional_mean"], tables["test_recorded"], paper["table1_corpus"],
+                              paper["table1_corpus"], "The generator's conditional mean (the best MSE predictor) "
+                              "on the test utterances; the paper column is its Table 1")
+    lines += ["## The paper's claims at this scale", "", "| claim | at the paper's scale | numbers |", "|---|---|---|"]
+    lines += [f"| {c} | {v} | {n} |" for c, v, n in claims(res)]
+    lines += [""] + [f"![{p.stem}]({p.name})" for p in figs] + [""]
+    write_text(out / "REPORT.md", "\n".join(lines))
+    return out / "REPORT.md"
+
+
+def scale_summary(res: dict, family: str) -> str:
+    """The paper-scale results of one family as text, for the notebooks to show beside their CI-size numbers."""
+    rows = [(k, e) for k, e in res.get("models", {}).items() if e["family"] == family and "mse" in e["test"]]
+    if not rows:
+        return f"no paper-scale results for {family} yet: `make paper` writes them to results/paper/"
+    lines = [f"paper scale ({family}, results/paper/results.json): test MSE [95%], MSE / mean pose, MSE / best achievable",
+             f"{'setup':<14} {'epochs':>6} {'MSE':>22} {'/ mean pose':>12} {'/ best':>8}"]
+    for k, e in rows:
+        t = e["test"]
+        lines.append(f"{e['setup']:<14} {e['epochs']:>6} {t['mse']:>9.3f} [{t['mse_ci'][0]:.3f}, {t['mse_ci'][1]:.3f}]"
+                     f" {t['over_mean_pose']:>12.2f} {t.get('over_floor', float('nan')):>8.2f}")
+    table = family_table(res, family)
+    ref = res.get("evaluation", {}).get("tables", {}).get("test_recorded")
+    if table and ref:
+        lines.append(f"delta statistics / recorded test utterances: median {np.median(stats.ratio_table(table, ref)):.2f}")
+    return "\n".join(lines)

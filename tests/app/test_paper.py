@@ -1,0 +1,118 @@
+"""`headpose paper`: the run end to end at toy sizes, its resumption, the committed results' format and models."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from headpose_lib.app import paper
+from headpose_lib.app.cli import main
+from headpose_lib.core.errors import HeadposeError
+from headpose_lib.synthetic.generator import Profile, generate
+from headpose_lib.training.cache import load_model
+from headpose_lib.training.checkpoint import load_checkpoint
+
+TOY = paper.PaperConfig(n_steps=32, span_k=3, train_hop=16, n_hidden=8, n_motion_hidden=4, n_prior=8,
+                        n_encoder_hidden=8, batch_size=64, autocast=None, max_epochs=1, n_samples=2,
+                        n_alternatives=3, n_boot=20)
+
+
+@pytest.fixture(scope="module")
+def toy_run(tmp_path_factory):
+    """A whole run on a small corpus: 11 toy models, their scores, the evaluation and the report."""
+    root = tmp_path_factory.mktemp("paper")
+    corpus = generate(root / "corpus", Profile("toy", n_sessions=8, utterances_per_session=10), seed=5)
+    out = root / "results"
+    res = paper.run(corpus, out, TOY, progress=False)
+    return corpus, out, res
+
+
+def test_every_model_is_trained_scored_and_shipped(toy_run):
+    corpus, out, res = toy_run
+    assert sorted(res["models"]) == sorted(f"{f}/{s}" for f, s in paper.MODELS) and len(paper.MODELS) == 11
+    for key, e in res["models"].items():
+        assert e["settings"] == TOY.training_settings() and e["wall_s"] > 0 and e["epochs"] == 1
+        assert e["corpus_fingerprint"] == res["corpus"]["fingerprint"] and len(e["code_fingerprint"]) == 16
+        shipped = load_checkpoint(out / e["checkpoint"])
+        assert shipped["optimizer"] is None and "rng" not in shipped
+        assert {v.dtype for v in shipped["state_dict"].values() if v.is_floating_point()} == {torch.float16}
+        model, _ = load_model(out / e["checkpoint"])  # float16 weights load into a float32 model
+        assert {p.dtype for p in model.parameters()} == {torch.float32}
+    saved = json.loads((out / "results.json").read_text())
+    assert saved["format"] == paper.FORMAT and saved["models"].keys() == res["models"].keys()
+
+
+def test_the_numbers_are_the_shipped_models(toy_run):
+    corpus, out, res = toy_run
+    scored = [e for e in res["models"].values() if "mse" in e["test"]]
+    assert scored, "the toy corpus has test utterances for some setups"
+    for e in scored:
+        t = e["test"]
+        assert t["mse_ci"][0] <= t["mse"] <= t["mse_ci"][1]
+        assert t["over_mean_pose"] == pytest.approx(t["mse"] / t["mean_pose_mse"])
+        assert t["over_floor"] == pytest.approx(t["mse"] / t["floor_mse"]) and t["floor_mse"] > 0
+
+
+def test_the_evaluation_and_report_are_written(toy_run):
+    corpus, out, res = toy_run
+    ev = res["evaluation"]
+    assert set(ev["summary"]) == {"speaker", "listener"} and "mean pose" in ev["summary"]["speaker"]
+    mse = ev["summary"]["speaker"]["BLSTM"]["MSE"]
+    assert mse["ci"] is None or mse["ci"][0] <= mse["value"] <= mse["ci"][1]
+    report = (out / "REPORT.md").read_text()
+    assert "## The paper's claims at this scale" in report and "| claim |" in report
+    assert (out / "mse_over_floor.png").is_file()
+
+
+def test_a_current_model_is_not_trained_again(toy_run, tmp_path):
+    corpus, out, res = toy_run
+    copy = tmp_path / "results"
+    shutil.copytree(out, copy)
+    before = {p.name: p.stat().st_mtime_ns for p in (copy / "models").iterdir()}
+    again = paper.run(corpus, copy, TOY, evaluate=False, progress=False)
+    assert {p.name: p.stat().st_mtime_ns for p in (copy / "models").iterdir()} == before  # nothing re-shipped
+    assert again["models"] == res["models"]
+    changed = paper.PaperConfig(**{**TOY.__dict__, "n_hidden": 6})
+    entry = res["models"]["blstm/speaker_A"]
+    assert not paper.is_current(entry, changed, res["corpus"]["fingerprint"], entry["code_fingerprint"],
+                                copy / entry["checkpoint"])  # other settings: trained again
+
+
+def test_short_model_names(toy_run, tmp_path):
+    corpus, out, res = toy_run
+    assert paper.resolve_model("paper:speaker_A", out) == out / "models" / "blstm-speaker_A.pt"
+    assert paper.resolve_model("paper:cvae/listener_AB", out) == out / "models" / "cvae-listener_AB.pt"
+    with pytest.raises(HeadposeError, match="no paper model"):
+        paper.resolve_model("paper:cvae/speaker_A", out)
+    with pytest.raises(HeadposeError, match="not trained yet"):
+        paper.resolve_model("paper:speaker_A", tmp_path)
+
+
+def test_predict_takes_a_short_name(toy_run, tmp_path, monkeypatch):
+    corpus, out, res = toy_run
+    monkeypatch.setattr(paper, "RESULTS", out)
+    wav = next((corpus / "sessions").iterdir()) / "audio_A.wav"
+    assert main(["predict", str(wav), "--model", "paper:speaker_AB", "--role", "speaker",
+                 "--out", str(tmp_path / "head.npz"), "--quiet"]) == 0
+    assert (tmp_path / "head.npz").is_file()
+
+
+COMMITTED = paper.RESULTS / "results.json"
+
+
+@pytest.mark.skipif(not COMMITTED.is_file(), reason="no committed paper-scale results yet")
+def test_committed_results_match_the_format_and_their_models_predict():
+    res = paper.load_results()
+    assert set(res["models"]) <= {f"{f}/{s}" for f, s in paper.MODELS}
+    for key, e in res["models"].items():
+        assert {"settings", "commit", "corpus_fingerprint", "code_fingerprint", "wall_s", "test"} <= set(e)
+        path = paper.RESULTS / e["checkpoint"]
+        assert path.stat().st_size < 2 * 1024 * 1024, f"{path} is over 2 MB"
+        model, ckpt = load_model(path)
+        assert ckpt["extra"]["role"] == e["role"]
+        features = np.random.default_rng(0).standard_normal((300, 40)).astype(np.float32)
+        from headpose_lib.app.predict import predict_features
+        out = predict_features(model, ckpt, features)
+        assert out.shape[-2:] == (300, 3) and np.isfinite(out).all()
