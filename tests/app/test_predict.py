@@ -153,7 +153,7 @@ def _bad_audio(kind, d):
 # kind -> the problem the one line must state, after the file's path
 BAD_AUDIO = {"missing": "audio file does not exist", "empty": "cannot read audio: Format not recognised",
              "truncated": "cannot read audio: Error in WAV file. No 'data' chunk marker",
-             "not_audio": "cannot read audio",
+             "not_audio": "cannot read audio: not a format libsndfile can decode",
              "too_short": "shorter than one analysis window", "silence": "audio is silent", "nan": "NaN"}
 
 
@@ -163,7 +163,7 @@ def test_bad_audio_gives_one_line_and_no_output(kind, ckpts, tmp_path, capsys):
     rc, err = run([str(path), "--model", str(ckpts["blstm"]), "--role", "speaker", "--out", str(out), "--quiet"], capsys)
     assert rc == 2 and len(err) == 1 and err[0].startswith(f"headpose: error: {path}: ")  # the file first
     assert BAD_AUDIO[kind] in err[0] and not out.exists() and "Traceback" not in err[0]
-    if kind == "not_audio":  # fails until corpus/audio.py stops passing on libsndfile's "File does not exist"
+    if kind == "not_audio":  # libsndfile says "File does not exist" of a file it cannot decode
         assert "does not exist" not in err[0], "the file exists: the message must not say otherwise"
 
 
