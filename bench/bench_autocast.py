@@ -1,9 +1,10 @@
 """Does bfloat16 autocast with a larger batch keep the result? Full CI-size training runs, float32 against bf16.
 
 Notebook 05's speaker_A BLSTM (n = 64, k = 9, 32 units, hop 8, patience 2, 8 epochs) is trained from
-scratch with several seeds in each setting: today's float32 with batch 32, and bf16 autocast with a larger
-batch (the same windows per epoch). It prints each run's best validation loss and wall time, the mean and
-spread over seeds of each setting, and whether the two means differ by less than the spread of the seeds.
+scratch with several seeds in each setting: today's float32 with batch 32, bf16 autocast with the same batch, and
+bf16 with a larger batch (the same windows per epoch, fewer updates). It prints each run's best validation loss and wall time, the mean and
+spread over seeds of each setting, and whether each mean differs from float32's by less than the spread of the seeds.
+bf16 at batch 32 isolates the precision; bf16 at the larger batch is what `make paper` uses.
 
     .venv/bin/python bench/bench_autocast.py                     # 3 seeds, bf16 batch 128
 """
@@ -58,7 +59,8 @@ def main(argv=None) -> None:
         x, y, mask = b
         return masked_mse(m(x), y, mask)
 
-    settings = {"float32, batch 32": (32, None), f"bf16, batch {args.fast_batch}": (args.fast_batch, "bf16")}
+    settings = {"float32, batch 32": (32, None), "bf16, batch 32": (32, "bf16"),
+                f"bf16, batch {args.fast_batch}": (args.fast_batch, "bf16")}
     best = {k: [] for k in settings}
     for seed in range(args.seeds):
         for name, (batch, ac) in settings.items():
@@ -77,9 +79,10 @@ def main(argv=None) -> None:
     stat = {k: (statistics.mean(v), statistics.stdev(v) if len(v) > 1 else 0.0) for k, v in best.items()}
     for k, (m, s) in stat.items():
         print(f"{k:<18} mean {m:.4f}  sd over seeds {s:.4f}")
-    (m0, s0), (m1, s1) = stat.values()
-    print(f"difference of the means {m1 - m0:+.4f}; largest seed sd {max(s0, s1):.4f}: "
-          f"{'within' if abs(m1 - m0) <= max(s0, s1) else 'outside'} the run-to-run spread")
+    (m0, s0), *others = stat.values()
+    for name, (m1, s1) in zip(list(stat)[1:], others):
+        print(f"{name} - float32: difference of the means {m1 - m0:+.4f}; largest seed sd {max(s0, s1):.4f}: "
+              f"{'within' if abs(m1 - m0) <= max(s0, s1) else 'outside'} the run-to-run spread")
 
 
 if __name__ == "__main__":

@@ -55,7 +55,7 @@ class PaperConfig:
 
     n_steps: int = 129            # window n (section 7: 129)
     span_k: int = 9               # span k (section 7: 9)
-    train_hop: int = 8            # stride between training windows
+    train_hop: int = 12           # stride between training windows (REPORT.md says why)
     n_hidden: int = 32            # LSTM units per direction and layer (not stated in the paper; REPORT.md says why)
     n_layers: int = 2             # stacked BLSTM layers (Figure 2 shows a deep BLSTM)
     n_motion_hidden: int = 16     # prior-motion BLSTM units (Figure 3)

@@ -178,12 +178,14 @@ def figure_mse(res: dict, path: Path) -> Path | None:
 
 WHY = """Why these sizes. The paper fixes the window (n = 129, k = 9), the prior (45 frames), the latent (3) and the
 protocol (RMSprop, patience 5, learning rate divided by 10 down to 1e-5, no epoch cap), not the width, the training
-hop or the batch. On two CPU cores the protocol's 20-40 epochs must fit 40 minutes a model, which bounds the
-work of one epoch: 32 units per direction (the cost of an LSTM grows with the square of its width; 128 units cost
-about 4 times 64 and 14 times 32), a hop of 8 frames (about 46k windows a single-actor epoch and 92k a combined
-one, so only the combined setups reach the paper's 7e4-3e5 examples per epoch), and batches of 128 windows under
-bfloat16 autocast, which `bench/bench_training.py` measures against the notebooks' float32 batch of 32 and
-`bench/bench_autocast.py` checks for the same validation loss. The wall time of every model is in the table."""
+hop or the batch. On two CPU cores the protocol's 20-40 epochs must fit 40 minutes a model, which bounds one
+epoch to about a minute. `bench/bench_training.py` measured train() at n = 129, k = 9 on this machine at 50k
+frames/s with 128 units, 80k with 64 and 184k with 32 (bfloat16, batch 128; 2.0x, 1.4x and 1.4x today's float32
+batch of 32). A single-actor epoch at hop 8 is about 46k windows of 129 frames, 5.9M frames: 2 minutes at 128
+units, 74 s at 64 and 32 s at 32, and the combined setups and the CVAE cost twice that and more. So: 32 units
+per direction, a hop of 12 frames (about 31k windows a single-actor epoch and 62k a combined one, just under
+the paper's 7e4-3e5), batches of 128 under bfloat16 autocast (`bench/bench_autocast.py`: the same validation loss
+as float32 within the seeds' spread). The wall time of every model is in the table."""
 
 
 def write_report(res: dict, out: Path) -> Path:
