@@ -21,6 +21,9 @@ from headpose_lib.core.conventions import AXES
 KINDS = ("rotation", "delta1", "delta2")
 STATS = ("std", "max", "min", "mean")
 GROUPS = ("speaker_A", "speaker_B", "listener_A", "listener_B")
+# "a little smoother than our recorded motion" (section 7), yet moving: the band a prediction / recorded ratio
+# of delta statistics must lie in; a still prediction gives 0 and a copy of the recording 1, both outside
+SMOOTHER = (0.2, 1.0)
 
 
 def delta(x: np.ndarray, order: int) -> np.ndarray:

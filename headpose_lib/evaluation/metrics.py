@@ -23,6 +23,9 @@ from scipy.spatial.distance import cdist
 from headpose_lib.core.conventions import FPS
 from headpose_lib.corpus.stats import delta
 
+# a spread of samples "near" the truth's: samples' spread / true spread within a factor of 2 either way
+NEAR_ONE = (0.5, 2.0)
+
 __all__ = ["FPS", "acceleration", "best_of_set", "ccc", "dtw_distance", "frechet_distance", "frechet_suite",
            "histogram_hellinger", "motion_hellinger", "mse", "pairwise_distance", "ratio_to_floor",
            "spread_across_inputs", "velocity"]

@@ -40,10 +40,7 @@ def test_paper_tables_load_and_ratio():
     assert "ratio" in stats.format_side_by_side(t1, t1)
 
 
-SMOOTHER = (0.2, 1.0)  # notebooks 05, 06 and 08: prediction / corpus of Table 1's delta statistics, both sides
-
-
-def _in_band(ratio, band=SMOOTHER) -> bool:
+def _in_band(ratio, band=stats.SMOOTHER) -> bool:
     """The notebooks' "smoother than the recording" claim on a (group, delta, axis) ratio table."""
     return bool(np.isfinite(ratio).all() and band[0] < ratio.mean() < band[1]
                 and band[0] < ratio[:, 1].mean() < band[1])

@@ -227,9 +227,6 @@ def test_bad_shapes_raise_clear_errors():
         metrics.histogram_hellinger([], [1.0])
 
 
-NEAR_ONE = (0.5, 2.0)  # notebooks 07 and 08: CVAE spread / true spread, "near 1"
-
-
 def test_spread_near_the_truth_fails_for_identical_or_wildly_spread_samples():
     rng = np.random.default_rng(4)
     truth = rng.normal(size=(8, 200, 3))  # (K, T, 3) true alternatives
@@ -239,6 +236,6 @@ def test_spread_near_the_truth_fails_for_identical_or_wildly_spread_samples():
     true_spread = metrics.pairwise_distance(truth)
     ratio = {k: metrics.pairwise_distance(v) / true_spread for k, v in
              (("similar", similar), ("identical", identical), ("wild", wild))}
-    assert NEAR_ONE[0] < ratio["similar"] < NEAR_ONE[1]
-    assert ratio["identical"] == 0 and not NEAR_ONE[0] < ratio["identical"] < NEAR_ONE[1]
-    assert not NEAR_ONE[0] < ratio["wild"] < NEAR_ONE[1]
+    assert metrics.NEAR_ONE[0] < ratio["similar"] < metrics.NEAR_ONE[1]
+    assert ratio["identical"] == 0 and not metrics.NEAR_ONE[0] < ratio["identical"] < metrics.NEAR_ONE[1]
+    assert not metrics.NEAR_ONE[0] < ratio["wild"] < metrics.NEAR_ONE[1]
