@@ -1,10 +1,11 @@
 """Trained models, made once per configuration and reused: the checkpoint cache the notebooks and the CLI share.
 
 A training run is named by a short hash of everything that defines it: the model family and setup, the
-window and model configurations, the protocol (`training.TrainConfig`, less the device), the batch size, the
-ids of the training utterances and the motion and feature normalisations (which change with the data). Its checkpoints live in `derived/checkpoints/<family>/<setup>-<hash>/`,
+window and model configurations, the protocol (`protocol.TrainConfig`, less the device), the batch size, the
+ids of the training utterances and the motion and feature normalisations (which change with the data).
+Its checkpoints live in `derived/checkpoints/<family>/<setup>-<hash>/`,
 with `best.pt` the selected model. Asking again for the same run loads `best.pt`; an interrupted run resumes
-from its last epoch (`training.train`). Every checkpoint carries what prediction needs without the corpus:
+from its last epoch (`protocol.train`). Every checkpoint carries what prediction needs without the corpus:
 the role, the window configuration and the feature and motion normalisation (`extra`).
 """
 
@@ -54,7 +55,6 @@ def ensure_trained(corpus, family: str, setup: str, make_model: Callable[[], nn.
     make_set(prepared, store, utterances, role) returns an object whose batches(batch_size, shuffle, generator)
     yields what loss_fn(model, batch) reads; key_parts are the configurations that define the run.
     """
-
     if setup not in SETUPS:
         raise HeadposeError(None, f"unknown setup {setup!r}: choose from {sorted(SETUPS)}")
     role, _ = SETUPS[setup]
@@ -88,7 +88,6 @@ def ensure_trained(corpus, family: str, setup: str, make_model: Callable[[], nn.
 def ensure_blstm(corpus, setup: str, window_cfg, model_cfg: BLSTMConfig, train_cfg, batch_size: int = 32,
                  progress: bool = True):
     """A trained BLSTM for a setup: loaded from its checkpoint folder, else trained there with the protocol."""
-
     def make_set(prepared, store, utterances, role):
         return WindowSet.build(load_sequences(store, prepared, utterances, role), window_cfg)
 
