@@ -19,8 +19,7 @@ from pathlib import Path
 
 import torch
 
-from headpose_lib.corpus.prepare import ensure_prepared
-from headpose_lib.corpus.splits import ensure_splits
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models.blstm import BLSTM, BLSTMConfig
 from headpose_lib.models.registry import setup_utterances
@@ -28,7 +27,7 @@ from headpose_lib.models.windows import (
     WindowConfig,
     WindowSet,
     load_sequences,
-    masked_mse,
+    span_loss,
 )
 from headpose_lib.synthetic.generator import ensure_corpus
 from headpose_lib.training.protocol import TrainConfig, train
@@ -55,10 +54,6 @@ def main(argv=None) -> None:
     sets = {name: WindowSet.build(load_sequences(store, prepared, setup_utterances(split.of(name), "speaker_A"),
                                                  "speaker"), wcfg) for name in ("train", "val")}
 
-    def loss(m, b):
-        x, y, mask = b
-        return masked_mse(m(x), y, mask)
-
     settings = {"float32, batch 32": (32, None), "bf16, batch 32": (32, "bf16"),
                 f"bf16, batch {args.fast_batch}": (args.fast_batch, "bf16")}
     best = {k: [] for k in settings}
@@ -69,7 +64,7 @@ def main(argv=None) -> None:
             cfg = TrainConfig(patience=2, max_epochs=args.epochs, seed=seed, autocast=ac)
             with tempfile.TemporaryDirectory() as tmp:
                 t0 = time.perf_counter()
-                r = train(model, loss, lambda e, b=batch, s=seed: sets["train"].batches(
+                r = train(model, span_loss, lambda e, b=batch, s=seed: sets["train"].batches(
                           b, True, torch.Generator().manual_seed(s * 100003 + e)),
                           lambda: sets["val"].batches(256, False), Path(tmp), cfg, model.model_config(), progress=False)
                 wall = time.perf_counter() - t0

@@ -19,7 +19,7 @@ import torch
 
 from headpose_lib.corpus import splits, stats
 from headpose_lib.corpus.load import load_corpus
-from headpose_lib.corpus.prepare import ensure_prepared
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.evaluation import scoring as ev
 from headpose_lib.features.store import ensure_features
 from headpose_lib.synthetic.generator import ensure_corpus
@@ -36,7 +36,7 @@ def main(argv=None) -> None:
     torch.set_num_threads(2)
     ensure_corpus(args.corpus)  # the default synthetic corpus is generated if missing
     corpus, prepared = load_corpus(args.corpus), ensure_prepared(args.corpus)
-    store, split = ensure_features(args.corpus), splits.ensure_splits(args.corpus)
+    store, split = ensure_features(args.corpus), ensure_splits(args.corpus)
     models = ev.ensure_models(args.corpus, ev.Sizes(), progress=False)
     table = stats.table1(prepared.groups())
     train, test_u = split.of("train"), split.of("test")

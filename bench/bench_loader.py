@@ -23,11 +23,10 @@ import time
 
 import torch
 
-from headpose_lib.corpus.prepare import ensure_prepared
-from headpose_lib.corpus.splits import ensure_splits
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models.blstm import BLSTM, BLSTMConfig
-from headpose_lib.models.windows import WindowConfig, WindowSet, load_sequences, masked_mse
+from headpose_lib.models.windows import WindowConfig, WindowSet, load_sequences, span_loss
 from headpose_lib.synthetic.generator import ensure_corpus
 from headpose_lib.training.protocol import TrainConfig, train
 
@@ -53,12 +52,6 @@ def first(ws: WindowSet, n: int) -> WindowSet:
     if n <= 0 or n >= len(ws):
         return ws
     return WindowSet(ws.x[:n], ws.y[:n], ws.mask[:n], ws.utt_index[:n], ws.starts[:n], ws.cfg)
-
-
-def loss_fn(model, batch) -> torch.Tensor:
-    """The BLSTM's training loss, as in training/cache.py: MSE over the valid span targets."""
-    x, y, mask = batch
-    return masked_mse(model(x), y, mask)
 
 
 def compare(size: str, seqs_train, seqs_val, args) -> dict:
@@ -88,7 +81,7 @@ def compare(size: str, seqs_train, seqs_val, args) -> dict:
 
     tcfg = TrainConfig(max_epochs=1 + args.repeats, patience=10 ** 6, seed=args.seed, device="cpu")  # no lr drop
     with tempfile.TemporaryDirectory() as folder:
-        train(model, loss_fn, batches, lambda: val_ws.batches(256, False), folder, tcfg, model.model_config(),
+        train(model, span_loss, batches, lambda: val_ws.batches(256, False), folder, tcfg, model.model_config(),
               progress=False, on_epoch=lambda record: marks.append(time.perf_counter()))
     train_seconds = [b - a - bare for a, b, bare in zip(marks, marks[1:], bare_seconds)]  # less the bare steps
     train_fps = [len(train_ws) * n_steps / t for t in train_seconds[1:]]  # the first epoch of each is warm-up

@@ -22,8 +22,7 @@ from pathlib import Path
 
 import torch
 
-from headpose_lib.corpus.prepare import ensure_prepared
-from headpose_lib.corpus.splits import ensure_splits
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models.blstm import BLSTM, BLSTMConfig
 from headpose_lib.models.registry import setup_utterances
@@ -31,7 +30,7 @@ from headpose_lib.models.windows import (
     WindowConfig,
     WindowSet,
     load_sequences,
-    masked_mse,
+    span_loss,
 )
 from headpose_lib.synthetic.generator import ensure_corpus
 from headpose_lib.training.protocol import TrainConfig, train
@@ -67,16 +66,12 @@ def windows(corpus, cfg: WindowConfig, n: int) -> tuple[WindowSet, WindowSet]:
 
 def epoch_seconds(tr: WindowSet, va: WindowSet, mcfg: BLSTMConfig, batch: int, autocast: str | None) -> float:
     """Seconds of one epoch of train() (training, validation and checkpoint) from fresh weights."""
-    def loss(m, b):
-        x, y, mask = b
-        return masked_mse(m(x), y, mask)
-
     cfg = TrainConfig(max_epochs=1, seed=0, autocast=autocast)
     torch.manual_seed(0)
     model = BLSTM(mcfg)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        train(model, loss, lambda e: tr.batches(batch, True, torch.Generator().manual_seed(e)),
+        train(model, span_loss, lambda e: tr.batches(batch, True, torch.Generator().manual_seed(e)),
               lambda: va.batches(256, False), Path(tmp), cfg, model.model_config(), progress=False)
         return time.perf_counter() - t0
 

@@ -27,8 +27,7 @@ from headpose_lib.core.atomic import write_text
 from headpose_lib.core.errors import HeadposeError
 from headpose_lib.core.paths import REPO_ROOT, corpus_dir
 from headpose_lib.corpus.load import load_corpus
-from headpose_lib.corpus.prepare import ensure_prepared, fingerprint
-from headpose_lib.corpus.splits import ensure_splits
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits, fingerprint
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models import cvae, prior_motion
 from headpose_lib.models.blstm import BLSTMConfig

@@ -129,7 +129,7 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
 def recorded_tables(root, prepared, split, k: int) -> dict:
     """Table 1 of the whole corpus, of the recorded test utterances, and of the conditional mean on them."""
     corpus = load_corpus(root)
-    out = {"corpus": stats.table1(prepared.groups()), "test_recorded": {}, "test_conditional_mean": {},
+    out = {"corpus": stats.table1(prepared.groups(norm="global")), "test_recorded": {}, "test_conditional_mean": {},
            "test_true_alternative": {}, "n_test": {}}
     for g in stats.GROUPS:
         role = g.split("_")[0]

@@ -58,7 +58,7 @@ def utterance_partners(corpus, utt_id: str, speaker: np.ndarray | None = None, l
                                        ("listener", u.listener, listener, listener_source)):
         if given is None and not tracked(s, actor):
             continue  # a real corpus may track only one partner
-        track = prepared.track(u, role, normalised=False) if given is None else given
+        track = prepared.track(u, role, norm=None) if given is None else given
         if given is None and np.isnan(track).any():  # frames a real corpus masked as invalid: bridged for display
             ok = ~np.isnan(track).any(1)
             if not ok.any():

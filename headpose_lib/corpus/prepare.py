@@ -12,7 +12,10 @@
    the roles it cannot serve (with one tracked partner, every utterance serves one role), and the tracks it
    cannot serve take no part in the statistics. A failed reconstruction removes the whole utterance.
 3. Normalise each axis to zero mean and unit standard deviation over all kept tracks (one global mean and
-   std per axis), and save the statistics with the prepared corpus.
+   std per axis), and save the statistics with the prepared corpus. This is the paper's normalisation and
+   the units of its Table 1 (`norm="global"`, used for the statistics tables). The models train and are
+   scored in the same normalisation fitted on the training split's kept tracks only (`norm="train"`, the
+   default), as the features are: a held-out track takes no part in the units it is scored in.
 
 The `kept` column of derived/prepared/utterances.csv says which roles an utterance serves: 1 (both), 0 (none),
 or `speaker` / `listener` (that role only).
@@ -40,12 +43,14 @@ from headpose_lib.core.paths import prepared_dir
 from headpose_lib.core.progress import progress
 from headpose_lib.corpus import procrustes, stats
 from headpose_lib.corpus.load import Corpus, Utterance, load_corpus
+from headpose_lib.corpus.splits import Splits, build_splits, csv_text, splits_path
 
 PREPARED_VERSION = 3  # 3: utterances with invalid tracking frames (valid_<actor>.npy) are removed
 SAMPLE_FRAMES = 20000  # frames per actor used to choose points and the reference shape
 # Failed reconstructions are gross (robust z-scores in the tens to hundreds); natural motion reaches about 10.
 Z_THRESHOLD = 15.0
 ROLES = ("speaker", "listener")
+NORMS = ("train", "global", None)  # the models' normalisation, the paper's (global), degrees
 
 
 @dataclass
@@ -53,19 +58,47 @@ class Prepared:
     """A prepared corpus: rotations per session and actor, kept utterances and normalisation."""
 
     root: Path
-    mean: np.ndarray   # (3,) degrees
-    std: np.ndarray    # (3,) degrees
-    table: list[dict]  # per utterance: utt_id, session, speaker, start_frame, end_frame, kept, max_z, reason
+    global_mean: np.ndarray  # (3,) degrees, over every kept track (the paper's normalisation)
+    global_std: np.ndarray   # (3,) degrees
+    table: list[dict]        # per utterance: utt_id, session, speaker, start_frame, end_frame, kept, max_z, reason
 
     _poses: dict = field(default_factory=dict, repr=False)  # (session, actor) -> degrees, loaded once
     _kept: dict = field(default_factory=dict, repr=False)   # utt_id -> the kept column
+    _train_norm: tuple | None = field(default=None, repr=False)
+    _valid: dict | None = field(default=None, repr=False)
+
+    @property
+    def corpus_root(self) -> Path:
+        """The corpus folder this prepared corpus belongs to (<corpus>/derived/prepared)."""
+        return self.root.parent.parent
+
+    @property
+    def train_norm(self) -> tuple[np.ndarray, np.ndarray]:
+        """The models' normalisation, mean and std (3,) in degrees over the training split's kept tracks."""
+        if self._train_norm is None:
+            train = ensure_splits(self.corpus_root).of("train")
+            frames = np.concatenate([self.track(u, r, norm=None) for u in train for r in self.roles(u)])  # (F, 3)
+            self._train_norm = frames.mean(0, dtype=np.float64), frames.std(0, dtype=np.float64)
+        return self._train_norm
+
+    @property
+    def mean(self) -> np.ndarray:
+        """Mean (3,) in degrees of the models' normalisation (`train_norm`)."""
+        return self.train_norm[0]
+
+    @property
+    def std(self) -> np.ndarray:
+        """Standard deviation (3,) in degrees of the models' normalisation (`train_norm`)."""
+        return self.train_norm[1]
 
     def has_track(self, session: str, actor: str) -> bool:
         """Whether the actor has a head track in the session (an untracked partner has none)."""
         return (self.root / f"pose_{session}_{actor}.npy").is_file()
 
-    def pose(self, session: str, actor: str, normalised: bool = True) -> np.ndarray:
-        """Rotation of a whole session (n_frames, 3), normalised or in degrees (read from disk once)."""
+    def pose(self, session: str, actor: str, norm: str | None = "train") -> np.ndarray:
+        """Rotation of a whole session (n_frames, 3): in the models' units ("train"), the paper's ("global") or degrees (None)."""
+        if norm not in NORMS:
+            raise ValueError(f"norm must be one of {NORMS}, got {norm!r}")
         key = (session, actor)
         if key not in self._poses:
             if not self.has_track(session, actor):
@@ -75,7 +108,18 @@ class Prepared:
             x.setflags(write=False)
             self._poses[key] = x
         x = self._poses[key]
-        return (x - self.mean) / self.std if normalised else x
+        if norm is None:
+            return x
+        mean, std = self.train_norm if norm == "train" else (self.global_mean, self.global_std)
+        return (x - mean) / std
+
+    def valid_masks(self) -> dict[tuple[str, str], np.ndarray]:
+        """(session, actor) -> which frames (n_frames,) of each tracked head are valid (valid_<actor>.npy)."""
+        if self._valid is None:
+            corpus = load_corpus(self.corpus_root)
+            self._valid = {(s.session_id, a): s.valid(a) for s in corpus.sessions for a in ACTORS
+                           if self.has_track(s.session_id, a)}
+        return self._valid
 
     def reference(self, actor: str) -> tuple[np.ndarray, np.ndarray] | None:
         """The actor's frontal reference shape (62, 3) and the chosen points, or None for a pose-only actor."""
@@ -102,18 +146,18 @@ class Prepared:
                for r in self.table if r["kept"] != "0" or not kept]
         return [u for u in out if self.usable(u, role)] if role is not None else out
 
-    def track(self, utt: Utterance, role: str, normalised: bool = True) -> np.ndarray:
-        """The speaker's or the listener's head track (n_frames, 3) of one utterance."""
+    def track(self, utt: Utterance, role: str, norm: str | None = "train") -> np.ndarray:
+        """The speaker's or the listener's head track (n_frames, 3) of one utterance, in the units `norm` names."""
         actor = utt.speaker if role == "speaker" else utt.listener
-        return self.pose(utt.session, actor, normalised)[utt.start_frame:utt.end_frame]
+        return self.pose(utt.session, actor, norm)[utt.start_frame:utt.end_frame]
 
-    def groups(self, normalised: bool = True) -> dict[str, list[np.ndarray]]:
+    def groups(self, norm: str | None = "train") -> dict[str, list[np.ndarray]]:
         """Tracks of kept utterances by group: speaker_A, speaker_B, listener_A, listener_B (empty without data)."""
         out = {g: [] for g in stats.GROUPS}
         for u in self.utterances():
             for role, actor in (("speaker", u.speaker), ("listener", u.listener)):
                 if self.usable(u, role):
-                    out[f"{role}_{actor}"].append(self.track(u, role, normalised))
+                    out[f"{role}_{actor}"].append(self.track(u, role, norm))
         return out
 
 
@@ -320,3 +364,16 @@ def load_prepared(corpus_path=None) -> Prepared:
 def ensure_prepared(corpus_path=None) -> Prepared:
     """The prepared corpus, prepared first if it is not yet (the corpus itself must exist: see `headpose corpus`)."""
     return prepare(corpus_path)
+
+
+def ensure_splits(corpus_path=None, seed: int = 0) -> Splits:
+    """The paper's split of the prepared corpus's kept utterances, saved as derived/splits.csv (idempotent)."""
+    prepared = ensure_prepared(corpus_path)
+    path = splits_path(corpus_path, seed)
+    utterances = prepared.utterances()  # kept for some role
+    splits = build_splits(utterances, seed)
+    text = csv_text(splits)
+    if not (path.is_file() and path.read_text() == text):  # rewritten only when the utterances or the code changed
+        write_text(path, text)
+    return Splits(splits.utterances, splits.assignment, splits.group, seed, path,
+                  {u.utt_id: prepared.roles(u) for u in utterances})

@@ -11,7 +11,7 @@ tracks, and none of a test utterance's is in a validation one's.
 The groups are shuffled with `seeding.rng(seed, "splits")`, interleaved by the first speaker of each group so
 both actors appear in every split ("randomly and fairly selected"), and cut where the running count of
 utterances passes 5% (test) and 15% (test + validation); the rest is training. The split of a corpus is made
-from the prepared corpus's kept utterances and saved as derived/splits.csv (`ensure_splits`).
+from the prepared corpus's kept utterances and saved as derived/splits.csv (`prepare.ensure_splits`).
 
 With one tracked partner (or a track with invalid frames) an utterance serves only some roles
 (`Prepared.roles`): the split is made over every utterance that serves a role, and `Splits.of(split, role)`
@@ -155,7 +155,7 @@ def build_splits(utterances: Iterable[Utterance], seed: int = 0,
     return Splits(utterances, make_splits(utterances, seed, fractions), group, seed)
 
 
-def _csv_text(splits: Splits) -> str:
+def csv_text(splits: Splits) -> str:
     """The splits.csv text."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
@@ -187,16 +187,3 @@ def load_splits(path: str | Path, seed: int = 0) -> Splits:
         raise HeadposeError(path, f"unknown split {bad[0]!r}, expected one of {SPLITS}")
     return Splits(utts, {r["utt_id"]: r["split"] for r in rows}, group, seed, path)
 
-
-def ensure_splits(corpus_path=None, seed: int = 0) -> Splits:
-    """The paper's split of the prepared corpus's kept utterances, saved as derived/splits.csv (idempotent)."""
-    from headpose_lib.corpus.prepare import ensure_prepared
-    prepared = ensure_prepared(corpus_path)
-    path = splits_path(corpus_path, seed)
-    utterances = prepared.utterances()  # kept for some role
-    splits = build_splits(utterances, seed)
-    text = _csv_text(splits)
-    if not (path.is_file() and path.read_text() == text):  # rewritten only when the utterances or the code changed
-        write_text(path, text)
-    return Splits(splits.utterances, splits.assignment, splits.group, seed, path,
-                  {u.utt_id: prepared.roles(u) for u in utterances})

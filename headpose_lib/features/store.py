@@ -4,7 +4,7 @@ For every session and actor, the 40 log filterbank values of each motion frame o
 (`filterbank.log_filterbank`): audio frame k is motion frame k. One float32 .npy per channel, written
 atomically. "We normalise all features to have unit variance and zero mean": the per-band mean and std are
 fitted on the training split's speech only (the speaker's channel over each training utterance's span, from
-`splits.ensure_splits`), so nothing of the validation or test audio shapes them, and saved as
+`prepare.ensure_splits`), so nothing of the validation or test audio shapes them, and saved as
 features/norm.json so prediction on new audio uses the same numbers.
 
 manifest.json, written last, records the feature settings, each channel's audio file (size and mtime) and the
@@ -133,7 +133,7 @@ def load_features(corpus_path=None) -> FeatureStore:
 
 def ensure_features(corpus_path=None, split_seed: int = 0, force: bool = False) -> FeatureStore:
     """Features of every session channel and their training-split normalisation, computed only where stale."""
-    from headpose_lib.corpus.splits import ensure_splits
+    from headpose_lib.corpus.prepare import ensure_splits
     train = ensure_splits(corpus_path, seed=split_seed).of("train")  # generates and prepares the corpus if needed
     corpus = load_corpus(corpus_path)
     root = features_dir(corpus.root)

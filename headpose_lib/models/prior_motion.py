@@ -87,16 +87,26 @@ def blocked_frames(prepared, utterances: Sequence[Utterance]) -> dict[tuple[str,
     return out
 
 
+def with_invalid(prepared, blocked: dict[tuple[str, str], np.ndarray]) -> dict[tuple[str, str], np.ndarray]:
+    """The blocked frames plus every invalid tracking frame (valid_<actor>.npy), inside utterances or between them."""
+    for (session, actor), valid in prepared.valid_masks().items():
+        if not valid.all():
+            blocked[(session, actor)] = blocked.get((session, actor), np.zeros(len(valid), bool)) | ~valid
+    return blocked
+
+
 def removed_frames(prepared) -> dict[tuple[str, str], np.ndarray]:
-    """Frames of the utterances that preparation removed (failed reconstructions, invalid tracking), both heads."""
+    """Frames no seed may come from: the utterances that preparation removed (both heads) and invalid tracking."""
     kept = {u.utt_id for u in prepared.utterances()}
-    return blocked_frames(prepared, [u for u in prepared.utterances(kept=False) if u.utt_id not in kept])
+    return with_invalid(prepared, blocked_frames(prepared, [u for u in prepared.utterances(kept=False)
+                                                            if u.utt_id not in kept]))
 
 
 def held_out_frames(prepared, split, name: str) -> dict[tuple[str, str], np.ndarray]:
     """Frames a set of split `name` must not see: every utterance outside that split, removed ones included."""
     inside = {u.utt_id for u in split.of(name)}
-    return blocked_frames(prepared, [u for u in prepared.utterances(kept=False) if u.utt_id not in inside])
+    return with_invalid(prepared, blocked_frames(prepared, [u for u in prepared.utterances(kept=False)
+                                                            if u.utt_id not in inside]))
 
 
 def prior_frames(track: np.ndarray, start: int, n_prior: int) -> np.ndarray:

@@ -203,6 +203,12 @@ def masked_mse(pred: torch.Tensor, y: torch.Tensor, mask: torch.Tensor) -> torch
     return sq.sum() / (mask.sum() * pred.shape[-1]).clamp_min(1)
 
 
+def span_loss(model, batch) -> torch.Tensor:
+    """The BLSTM's training loss on a WindowSet batch (x, y, mask): MSE over the valid span targets."""
+    x, y, mask = batch  # (B, n, 40), (B, n, k, 3), (B, n, k)
+    return masked_mse(model(x), y, mask)
+
+
 def reconstruct(span_pred, window_starts: np.ndarray, n_frames: int,
                 cfg: WindowConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean (T, 3) of every prediction landing on each frame, its count (T,) and all of them (T, c_max, 3), NaN-padded."""

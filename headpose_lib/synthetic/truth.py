@@ -137,7 +137,7 @@ def recovery_error(corpus: Corpus, prepared, session: str, actor: str) -> np.nda
     from headpose_lib.synthetic import face
     ref, points = prepared.reference(actor)
     r_off, _ = procrustes.kabsch(ref[points], face.template(actor)[points])  # ref ~ template R_off^T + t
-    rec = euler_to_matrix(prepared.pose(session, actor, normalised=False)) @ r_off
+    rec = euler_to_matrix(prepared.pose(session, actor, norm=None)) @ r_off
     return matrix_to_euler(rec) - true_pose(corpus, session, actor)
 
 

@@ -24,14 +24,14 @@ from torch import nn
 from headpose_lib.core.errors import HeadposeError
 from headpose_lib.core.paths import checkpoints_dir
 from headpose_lib.core.seeding import set_seed
-from headpose_lib.corpus.prepare import ensure_prepared
-from headpose_lib.corpus.splits import NoData, ensure_splits
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
+from headpose_lib.corpus.splits import NoData
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models.blstm import BLSTM, BLSTMConfig
 from headpose_lib.models.cvae import CVAE, CVAEConfig, make_loss
 from headpose_lib.models.prior_motion import PriorMotionBLSTM, PriorMotionConfig, PriorWindowSet, held_out_frames, loss
 from headpose_lib.models.registry import FAMILIES, SETUPS, family_of, setup_utterances
-from headpose_lib.models.windows import WindowConfig, WindowSet, load_sequences, masked_mse
+from headpose_lib.models.windows import WindowConfig, WindowSet, load_sequences, span_loss
 from headpose_lib.training.checkpoint import load_checkpoint, restore
 from headpose_lib.training.protocol import TrainConfig, train
 
@@ -91,11 +91,7 @@ def ensure_blstm(corpus, setup: str, window_cfg, model_cfg: BLSTMConfig, train_c
     def make_set(prepared, store, utterances, role):
         return WindowSet.build(load_sequences(store, prepared, utterances, role), window_cfg)
 
-    def loss_fn(m, batch):
-        x, y, mask = batch
-        return masked_mse(m(x), y, mask)  # MSE over the valid span targets
-
-    return ensure_trained(corpus, "blstm", setup, lambda: BLSTM(model_cfg), make_set, loss_fn,
+    return ensure_trained(corpus, "blstm", setup, lambda: BLSTM(model_cfg), make_set, span_loss,
                           (asdict(window_cfg), asdict(model_cfg)), train_cfg, batch_size,
                           extra={"window": asdict(window_cfg)}, progress=progress)
 

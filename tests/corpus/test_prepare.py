@@ -39,10 +39,30 @@ def test_outliers_found_with_precision_and_recall(faulty_corpus):
 def test_normalisation_statistics_saved(tiny_corpus):
     p = prepare.prepare(tiny_corpus)
     norm = json.loads((p.root / "norm.json").read_text())
-    frames = np.concatenate([t for ts in p.groups().values() for t in ts])
+    frames = np.concatenate([t for ts in p.groups(norm="global").values() for t in ts])
     np.testing.assert_allclose(frames.mean(0), 0, atol=1e-4)
     np.testing.assert_allclose(frames.std(0), 1, atol=1e-4)
-    np.testing.assert_allclose(norm["std_deg"], p.std)
+    np.testing.assert_allclose(norm["std_deg"], p.global_std)
+
+
+def test_the_models_normalisation_is_fitted_on_the_training_split_only(tiny_corpus):
+    p, split = prepare.prepare(tiny_corpus), prepare.ensure_splits(tiny_corpus)
+    train = [p.track(u, r) for u in split.of("train") for r in p.roles(u)]  # default: the models' units
+    frames = np.concatenate(train)  # (F, 3)
+    np.testing.assert_allclose(frames.mean(0), 0, atol=1e-4)
+    np.testing.assert_allclose(frames.std(0), 1, atol=1e-4)
+    assert not np.allclose(p.mean, p.global_mean, rtol=0, atol=1e-6)  # the held-out tracks moved the global one
+    shifted = prepare.load_prepared(tiny_corpus)  # held-out frames moved by 100 degrees leave the models' units alone
+    for u in split.of("val") + split.of("test"):
+        for a in "AB":
+            if p.has_track(u.session, a):
+                x = shifted._poses.get((u.session, a), p.pose(u.session, a, norm=None)).copy()  # (n_frames, 3)
+                x[u.start_frame:u.end_frame] += 100.0
+                shifted._poses[(u.session, a)] = x
+    np.testing.assert_allclose(shifted.train_norm[0], p.train_norm[0])
+    np.testing.assert_allclose(shifted.train_norm[1], p.train_norm[1])
+    with pytest.raises(ValueError, match="norm must be one of"):
+        p.track(split.of("train")[0], "speaker", norm="degrees")
 
 
 def test_prepare_is_idempotent(tiny_corpus):
@@ -166,7 +186,7 @@ def test_an_untracked_actor_serves_no_role(corpus_copy):
         if r["session"] == "s001" and r["kept"] != "0":  # only B's role is left: speaker of B's turns, else listener
             assert r["kept"] == ("speaker" if u.speaker == "B" else "listener") and "no track of A" in r["reason"]
             assert p.roles(u) == (r["kept"],)
-    groups = p.groups()
+    groups = p.groups(norm="global")
     assert any(u.session == "s001" for u in p.utterances())
     assert sum(len(v) for v in groups.values()) == sum(len(p.roles(u)) for u in p.utterances())
     frames = np.concatenate([t for ts in groups.values() for t in ts])  # normalisation over the kept tracks only

@@ -7,10 +7,10 @@ import pytest
 
 from headpose_lib.core.errors import HeadposeError
 from headpose_lib.corpus.load import Utterance
+from headpose_lib.corpus.prepare import ensure_splits
 from headpose_lib.corpus.splits import (
     PAPER_FRACTIONS,
     SPLITS,
-    ensure_splits,
     load_splits,
     make_splits,
     overlap_groups,

@@ -5,8 +5,7 @@ import pytest
 
 from headpose_lib.corpus import stats
 from headpose_lib.corpus.load import Utterance
-from headpose_lib.corpus.prepare import ensure_prepared
-from headpose_lib.corpus.splits import ensure_splits
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.evaluation import scoring as ev
 from headpose_lib.features.store import ensure_features
 

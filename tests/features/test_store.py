@@ -12,8 +12,7 @@ from headpose_lib.core.errors import HeadposeError
 from headpose_lib.core.paths import features_dir
 from headpose_lib.corpus.audio import load_audio, write_wav
 from headpose_lib.corpus.load import load_corpus
-from headpose_lib.corpus.prepare import load_prepared
-from headpose_lib.corpus.splits import ensure_splits
+from headpose_lib.corpus.prepare import ensure_splits, load_prepared
 from headpose_lib.features.filterbank import FeatureNorm, frame_instants
 from headpose_lib.features.store import MANIFEST, NORM, channel_features, ensure_features, load_features
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from headpose_lib.corpus.splits import ensure_splits
+from headpose_lib.corpus.prepare import ensure_splits
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models import cvae
 from headpose_lib.models.windows import WindowConfig

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from headpose_lib.corpus.prepare import ensure_prepared
-from headpose_lib.corpus.splits import ensure_splits
+from headpose_lib.corpus.load import load_corpus
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models import prior_motion as pm
 from headpose_lib.models.windows import WindowConfig, window_starts
@@ -147,3 +147,17 @@ def test_the_cache_keeps_held_out_frames_out_of_the_prior_input(tiny_corpus, mon
         unguarded = pm.PriorWindowSet.build(*args[:5], n_prior=CFG.n_prior)
         leaks_without_guard += len(_prior_leaks(prepared, unguarded, utts, "listener", cfg, outside))
     assert leaks_without_guard > 0, "this corpus has no prior that could leak: the check would prove nothing"
+
+
+def test_an_invalid_frame_before_an_utterance_blocks_its_seed(corpus_copy):
+    before = ensure_prepared(corpus_copy)
+    u = next(v for v in before.utterances(role="speaker") if v.start_frame > pm.N_PRIOR)
+    assert pm.seed_motion(before, u, "speaker", blocked=pm.removed_frames(before)) is not None
+    session = next(s for s in load_corpus(corpus_copy).sessions if s.session_id == u.session)
+    valid = np.ones(session.n_frames, bool)
+    valid[u.start_frame - 1] = False  # the frame just before the utterance, outside its own track
+    np.save(session.path("valid", u.speaker), valid)
+    after = ensure_prepared(corpus_copy)  # the mask is part of the corpus: preparation reruns
+    assert after.usable(u, "speaker")  # its own track is whole
+    assert pm.seed_motion(after, u, "speaker", blocked=pm.removed_frames(after)) is None
+    assert pm.held_out_frames(after, ensure_splits(corpus_copy), "train")[(u.session, u.speaker)][u.start_frame - 1]

@@ -214,8 +214,7 @@ def test_gather_windows_pads_short_utterances():
 
 
 def test_load_sequences_on_a_corpus(tiny_corpus):
-    from headpose_lib.corpus.prepare import load_prepared
-    from headpose_lib.corpus.splits import ensure_splits
+    from headpose_lib.corpus.prepare import ensure_splits, load_prepared
     from headpose_lib.features.store import ensure_features
     store, prepared = ensure_features(tiny_corpus), load_prepared(tiny_corpus)
     utts = ensure_splits(tiny_corpus).of("train")[:4]
