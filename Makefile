@@ -30,11 +30,12 @@ corpus: install
 lab: install
 	$(VENV)/bin/jupyter lab --ServerApp.root_dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root)
 
+# executed notebooks (build/notebooks) keep no progress bars (HEADPOSE_PROGRESS=0); JupyterLab shows them
 notebooks: corpus
 	mkdir -p build/notebooks
 	@set -e; for nb in $(NOTEBOOKS); do \
 		echo "== $$nb"; \
-		HEADPOSE_SAVE_MEDIA=1 $(VENV)/bin/papermill -k python3 --cwd notebooks "$$nb" "build/notebooks/$$(basename $$nb)"; \
+		HEADPOSE_SAVE_MEDIA=1 HEADPOSE_PROGRESS=0 $(VENV)/bin/papermill -k python3 --cwd notebooks "$$nb" "build/notebooks/$$(basename $$nb)"; \
 	done
 	@echo "trained models (for headpose predict):"; $(VENV)/bin/headpose models
 	@echo "videos (notebook 08, full length with sound):"; ls -1 build/videos/*.mp4

@@ -27,9 +27,14 @@ def _prepare(args) -> None:
     from headpose_lib.corpus.prepare import prepare
     t0 = time.perf_counter()
     p = prepare(args.dir, z_threshold=args.z_threshold, force=args.force)
-    n_out = sum(r["kept"] == "0" for r in p.table)
-    print(f"prepared {len(p.table)} utterances ({n_out} removed as failed reconstructions) into {p.root} "
-          f"in {time.perf_counter() - t0:.1f} s")
+    kept = [r["kept"] for r in p.table]
+    failed = sum(k == "0" and " z=" in r["reason"] for k, r in zip(kept, p.table))
+    serves = {"both roles": kept.count("1"), "the speaker role only": kept.count("speaker"),
+              "the listener role only": kept.count("listener")}
+    print(f"prepared {len(p.table)} utterances into {p.root} in {time.perf_counter() - t0:.1f} s: "
+          + ", ".join(f"{n} serve {what}" for what, n in serves.items() if n)
+          + f"; {kept.count('0')} removed ({failed} failed reconstructions, "
+            f"{kept.count('0') - failed} without a usable track)")
 
 
 def _predict(args) -> None:

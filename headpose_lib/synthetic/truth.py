@@ -104,13 +104,17 @@ def failed_utterances(corpus: Corpus) -> set[str]:
     return out
 
 
-def explained_variance(corpus: Corpus, k: int = 16, sessions: list[str] | None = None) -> dict[str, np.ndarray]:
+def explained_variance(corpus: Corpus, k: int = 16, sessions: list[str] | None = None,
+                       order: int = 0) -> dict[str, np.ndarray]:
     """Share of motion variance explained by the speech, var(E[x | speech]) / var(x), per group and axis.
 
     Groups are speaker_A, speaker_B, listener_A, listener_B (one actor in one role, as a single-actor model
     sees them). From k alternatives per session: the within-speech variance w is their variance around their
     mean, the total is the variance of all alternatives pooled, and the conditional mean's variance is total - w.
+    With order 1 or 2 the same share is taken of delta 1 or delta 2 (x[t] - x[t-1], once or twice) instead.
     """
+    if order not in (0, 1, 2):
+        raise ValueError(f"order must be 0, 1 or 2, got {order}")
     from headpose_lib.corpus.stats import GROUPS
     within = {g: [] for g in GROUPS}
     pooled = {g: [] for g in GROUPS}
@@ -119,7 +123,7 @@ def explained_variance(corpus: Corpus, k: int = 16, sessions: list[str] | None =
             alt = alternatives(corpus, sess.session_id, k, actor)  # (k, n_frames, 3)
             for u in sess.utterances:
                 group = f"{'speaker' if u.speaker == actor else 'listener'}_{actor}"
-                seg = alt[:, u.start_frame:u.end_frame]  # (k, T, 3)
+                seg = np.diff(alt[:, u.start_frame:u.end_frame], n=order, axis=1)  # (k, T - order, 3)
                 within[group].append(seg.var(axis=0, ddof=1))  # (T, 3)
                 pooled[group].append(seg.reshape(-1, 3))
     return {g: 1.0 - np.concatenate(within[g]).mean(0) / np.concatenate(pooled[g]).var(0) for g in GROUPS if within[g]}

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from headpose_lib.app.cli import main
+from headpose_lib.corpus.prepare import load_prepared
 
 
 def test_generate_and_prepare(tmp_path, capsys):
@@ -15,7 +16,9 @@ def test_generate_and_prepare(tmp_path, capsys):
     assert main(["corpus", "generate", "--profile", "tiny", "--seed", "1", "--out", str(out)]) == 0
     assert (out / "corpus.json").is_file()
     assert main(["corpus", "prepare", str(out)]) == 0
-    assert "prepared" in capsys.readouterr().out
+    msg, kept = capsys.readouterr().out, [r["kept"] for r in load_prepared(out).table]
+    assert f"prepared {len(kept)} utterances" in msg and f"{kept.count('1')} serve both roles" in msg
+    assert f"; {kept.count('0')} removed (" in msg and "role only" not in msg  # both heads tracked
 
 
 def test_errors_are_one_line_with_exit_status_2(tmp_path):

@@ -4,6 +4,7 @@ import hashlib
 import json
 
 import numpy as np
+import pytest
 
 from headpose_lib.core import conventions
 from headpose_lib.core.seeding import rng
@@ -104,3 +105,12 @@ def test_generator_json_records_the_recipe(tiny_corpus):
     info = json.loads((tiny_corpus / "truth" / "generator.json").read_text())
     assert info["seed"] == 3 and info["profile"]["name"] == "tiny"
     assert set(info["styles"]) == {"0", "1"}
+
+
+def test_the_speech_explains_less_of_the_deltas_than_of_the_level(tiny_corpus):
+    c = load_corpus(tiny_corpus)
+    level, d1 = truth.explained_variance(c, k=8), truth.explained_variance(c, k=8, order=1)
+    for g in ("speaker_A", "speaker_B"):  # the timing of the fast motion is not in the speech
+        assert (d1[g] < level[g]).all() and (d1[g] > -0.2).all()
+    with pytest.raises(ValueError, match="order"):
+        truth.explained_variance(c, k=2, order=3)
