@@ -17,6 +17,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from headpose_lib.core.conventions import AXES
+from headpose_lib.core.errors import HeadposeError
 
 KINDS = ("rotation", "delta1", "delta2")
 STATS = ("std", "max", "min", "mean")
@@ -80,16 +81,22 @@ def has_data(table: Mapping) -> list[str]:
     return [g for g in GROUPS if g in table and np.isfinite(np.array([table[g]["delta1"], table[g]["delta2"]], float)).all()]
 
 
-def format_side_by_side(ours: Mapping, paper: Mapping, title: str = "") -> str:
-    """A text table of ours, the paper and their ratio for every cell ("-" where a group has no data)."""
-    a, b = as_array(ours), as_array(paper)
+def format_side_by_side(ours: Mapping, reference: Mapping, title: str = "", label: str = "ref") -> str:
+    """A text table of ours, the reference (its column named `label`) and their ratio per cell ("-" without data)."""
+    # label says what the reference is: "paper" for the paper's tables, "test" for the recorded test
+    # utterances' Table 1, "corpus" for the whole corpus's
+    if not isinstance(label, str) or not label or len(label.split()) != 1:
+        raise HeadposeError(None, f"label must be one word naming the reference column, got {label!r}")
+    a, b = as_array(ours), as_array(reference)
+    w = max(5, len(label))  # the reference column's width
+    cell = 5 + 1 + w + 1 + 5  # ours, the reference and the ratio under each axis
     lines = [title] if title else []
-    lines.append(f"{'group':<11} {'delta':<6} " + "  ".join(f"{ax:>17}" for ax in AXES))
-    lines.append(f"{'':<11} {'':<6} " + "  ".join(f"{'ours  paper ratio':>17}" for _ in AXES))
+    lines.append(f"{'group':<11} {'delta':<6} " + "  ".join(f"{ax:>{cell}}" for ax in AXES))
+    lines.append(f"{'':<11} {'':<6} " + "  ".join(f"{'ours':>5} {label:>{w}} {'ratio':>5}" for _ in AXES))
     for gi, g in enumerate(GROUPS):
         for di, d in enumerate(("delta1", "delta2")):
-            cells = "  ".join(" ".join(f"{v:{w}}" if np.isfinite(v) else f"{'-':>5}" for v, w in
-                                       ((a[gi, di, k], "5.3f"), (b[gi, di, k], "5.2f"), (a[gi, di, k] / b[gi, di, k], "5.2f")))
+            cells = "  ".join(" ".join(f"{v:{f}}" if np.isfinite(v) else f"{'-':>{f.split('.')[0]}}" for v, f in
+                                       ((a[gi, di, k], "5.3f"), (b[gi, di, k], f"{w}.3f"), (a[gi, di, k] / b[gi, di, k], "5.2f")))
                               for k in range(3))
             lines.append(f"{g:<11} {d:<6} {cells}")
     return "\n".join(lines)

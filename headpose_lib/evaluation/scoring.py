@@ -6,13 +6,26 @@ copy-the-speaker baseline reads). Passing another utterance's features and speak
 mismatched-partner test. Models use the setups of the paper's tables (`TABLE_SETUPS`); baselines:
 
 - mean pose: the mean of the group's training tracks (the best constant);
-- random clip: a random stretch of a random training track of the same group (right dynamics, no audio);
+- random clip: a random stretch of real motion from the group's training tracks (right dynamics, no audio);
 - nearest neighbour: for each window of the test audio, the motion of the training window whose audio is
   nearest (features averaged over 4 sub-blocks), overlap-added with Hann weights;
 - copy the speaker (listener only): the speaker's own recorded motion.
 
 On the synthetic corpus the generator's K true alternatives give the ceiling row (alternative 0 scored as a
-prediction, against the others) and the floor of the MSE (the recorded track against their mean).
+prediction, against the others), the floor of the MSE (the recorded track against their mean) and the
+conditional-mean row: the mean of the K alternatives, E[motion | speech] estimated, the best predictor under
+MSE. With K alternatives that estimate keeps 1/K of the variance the speech does not explain (the mean of K
+independent draws around E[motion | speech]), so its MSE is (1 + 1/K) times the floor and its deltas are a
+little rougher than those of the true conditional mean; K -> infinity gives the mean itself. The recorded
+row holds what is measured on the recording itself: the listener's coupling to its speaker's cues.
+
+The reference rows (`REFERENCE_ROWS`) use the truth and compete in no column. Delta statistics are read
+against the Table 1 of the same recorded test utterances (`recorded_table1`), not the whole corpus's: a
+median of per-utterance extremes depends on how many utterances there are and how long. Fréchet distances
+are reported relative to the ceiling row where there is one ("FD d2 / true" = 1: as far from the recording as
+another true draw), as they are without one (units^2, (units/s)^2, (units/s^2)^2). Mismatched input: each test utterance is
+predicted again from the next one's audio (`mismatched`); "mismatch / MSE" is the MSE of that prediction over
+the MSE with its own audio, 1 for a row that ignores its input.
 
 A group without data (the roles of an untracked partner) has no test utterances, no trained setup and no
 predictor; its rows and cells are left out.
@@ -28,6 +41,8 @@ import numpy as np
 import torch
 
 from headpose_lib.core.conventions import FPS
+from headpose_lib.core.errors import HeadposeError
+from headpose_lib.core.seeding import rng
 from headpose_lib.corpus import stats
 from headpose_lib.corpus.load import Utterance
 from headpose_lib.corpus.splits import NoData
@@ -45,10 +60,15 @@ TABLE_SETUPS = {  # which trained setup predicts each group, as in the paper's T
     "prior motion": {"speaker_A": "speaker_A", "speaker_B": "speaker_B", "listener_A": "listener_AB", "listener_B": "listener_AB"},
     "CVAE": {"speaker_A": "speaker_AB", "speaker_B": "speaker_AB", "listener_A": "listener_AB", "listener_B": "listener_AB"},
 }
-# metric -> which way is better: "low", "high", or "one" (a ratio to the truth, best at 1)
-METRICS = {"MSE": "low", "MSE / floor": "low", "MSE deg2": "low", "FD pose": "low", "FD d1": "low", "FD d2": "low", "H speed": "low",
-           "H accel": "low", "speed deg/s": "truth", "stats |log|": "low", "best CCC": "high", "least DTW": "low",
-           "spread / true": "one", "inputs / true": "one", "coupling": "high", "mismatched": "context"}  # context: read beside coupling
+FD = ("FD pose", "FD d1", "FD d2")
+# metric -> which way is better: "low", "high", "one" (a ratio to the truth, best at 1), "truth" (nearest the
+# value of its row in TRUTH_ROW) or "context" (read beside another column)
+METRICS = {"MSE": "low", "MSE / floor": "low", "MSE deg2": "low", "mismatch / MSE": "truth",
+           **{m: "low" for m in FD}, **{f"{m} / true": "low" for m in FD}, "H speed": "low", "H accel": "low",
+           "speed deg/s": "truth", "stats |log|": "low", "best CCC": "high", "least DTW": "low", "spread / true": "one",
+           "coupling": "truth", "mismatched": "context"}  # mismatched: the coupling with another utterance's input
+REFERENCE_ROWS = ("true alternative", "conditional mean", "recorded")  # rows of the truth, not predictors
+TRUTH_ROW = {"speed deg/s": "true alternative", "mismatch / MSE": "conditional mean", "coupling": "recorded"}
 
 Predictor = Callable[[Utterance, np.ndarray, np.ndarray], np.ndarray]
 
@@ -111,10 +131,50 @@ def fit_length(x: np.ndarray, n: int) -> np.ndarray:
     return np.resize(x, (n, *x.shape[1:])) if len(x) != n else x
 
 
+def draw_clip(tracks: list[np.ndarray], n: int, r: np.random.Generator) -> np.ndarray:
+    """n frames (n, d) of real motion: a random stretch of a track that long, else tracks joined where they match."""
+    # every stretch of n frames of every track is equally likely. Where no track holds n frames, tracks are
+    # joined, never tiled (`fit_length` jumps at every seam): the clip goes on from the frame whose pose and
+    # velocity (each standardised over all frames) are nearest to those where it stops, leaving at least half
+    # the longest track (or all that is needed), and that continuation is shifted to start from where the clip
+    # stops, the shift fading out linearly over it: the seam's step is the continuation's own, real, step
+    if not tracks or not isinstance(n, (int, np.integer)) or n < 1:
+        raise HeadposeError(None, f"draw_clip needs at least one track and n >= 1 frames, got {len(tracks)} tracks, n={n!r}")
+    room = np.array([len(t) - n + 1 for t in tracks])  # (N,) stretches of n frames in each track
+    if room.max() > 0:
+        i = r.choice(len(tracks), p=np.maximum(room, 0) / np.maximum(room, 0).sum())
+        start = r.integers(room[i])
+        return tracks[i][start:start + n]
+    usable = [np.asarray(t, dtype=float) for t in tracks if len(t) >= 3]  # a pose, a velocity and a next frame
+    if not usable:
+        raise HeadposeError(None, f"cannot join tracks of {max(len(t) for t in tracks)} frames or fewer into {n} frames")
+    state = [np.concatenate([t[1:-1], np.diff(t, axis=0)[:-1]], 1) for t in usable]  # (T_i - 2, 2d): x[f], x[f] - x[f-1]
+    sd = np.concatenate(state).std(0)  # (2d,)
+    sd = np.where(sd > 0, sd, 1.0)
+    longest = max(len(t) for t in usable)
+    clip = usable[r.integers(len(usable))]  # (T, d), growing to n frames
+    while len(clip) < n:
+        need = n - len(clip)
+        end = np.concatenate([clip[-1], clip[-1] - clip[-2]]) / sd  # (2d,) where the clip stops
+        best = (np.inf, None, 0)
+        for t, st in zip(usable, state):
+            ok = len(t) - 2 - np.arange(len(st)) >= min(need, longest // 2)  # (T_i - 2,) frames left after state f
+            d = np.where(ok, ((st / sd - end) ** 2).sum(1), np.inf)  # (T_i - 2,)
+            f = int(np.argmin(d))
+            if d[f] < best[0]:
+                best = (d[f], t, f + 1)  # state f is frame f + 1 of the track
+        _, t, f = best
+        nxt = t[f + 1:f + 1 + need]  # (m, d): what follows the matched frame
+        fade = 1 - np.arange(len(nxt))[:, None] / len(nxt)  # (m, 1), 1 at the seam down to 1/m
+        clip = np.concatenate([clip, nxt + fade * (clip[-1] - t[f])])  # nxt[0] - clip[-1] = t[f + 1] - t[f]
+    return clip[:n]  # (n, d)
+
+
 # ---------------------------------------------------------------- predictors
 
-def model_predictor(family: str, models: dict, prepared, n_samples: int = 1, seed: int = 0) -> Callable[[str], Predictor]:
-    """group -> predictor of one model family, in the setups of the paper's tables."""
+def model_predictor(family: str, models: dict, prepared, n_samples: int = 1, seed: int = 0,
+                    hop: int | None = None) -> Callable[[str], Predictor]:
+    """group -> predictor of one model family, in the setups of the paper's tables (hop: `recombination`)."""
     w = models["window"]
     removed = prior_motion.removed_frames(prepared)
 
@@ -125,11 +185,11 @@ def model_predictor(family: str, models: dict, prepared, n_samples: int = 1, see
 
         def predict(u, features, speaker_track):
             if family == "BLSTM":
-                return predict_utterance(model, features, w)[0][None]  # (1, T, 3)
+                return predict_utterance(model, features, w, hop)[0][None]  # (1, T, 3)
             if family == "prior motion":
                 s = prior_motion.start_motion(prepared, u, role, model.config.n_prior, removed)
                 return prior_motion.rollout(model, features, s, w.n_steps)[0][None]  # (1, T, 3)
-            return cvae.sample_utterance(model, features, w, n_samples, utterance_seed(seed, u))[0]  # (S, T, 3)
+            return cvae.sample_utterance(model, features, w, n_samples, utterance_seed(seed, u), hop=hop)[0]  # (S, T, 3)
         return predict
     return for_group
 
@@ -147,7 +207,7 @@ def mean_pose_predictor(prepared, train: list[Utterance]) -> Callable[[str], Pre
 
 
 def random_clip_predictor(prepared, train: list[Utterance], seed: int = 0) -> Callable[[str], Predictor]:
-    """group -> a random stretch of a random training track of the group (tiled if the track is shorter)."""
+    """group -> a random stretch of the group's training motion as long as the utterance (`draw_clip`)."""
     def for_group(group):
         role = group.split("_")[0]
         tracks = [prepared.track(v, role) for v in setup_utterances(train, group) if prepared.usable(v, role)]
@@ -155,10 +215,7 @@ def random_clip_predictor(prepared, train: list[Utterance], seed: int = 0) -> Ca
             return None
 
         def predict(u, features, speaker_track):
-            r = np.random.default_rng(utterance_seed(seed, u))
-            t = tracks[r.integers(len(tracks))]
-            start = r.integers(max(len(t) - len(features), 0) + 1)
-            return fit_length(t[start:], len(features))[None]  # (1, T, 3)
+            return draw_clip(tracks, len(features), rng(utterance_seed(seed, u), "random clip"))[None]  # (1, T, 3)
         return predict
     return for_group
 
@@ -255,20 +312,55 @@ def run_predictor(for_group, test: TestSet, groups) -> dict[str, list[np.ndarray
     return out
 
 
+def _partner(i: int, n: int) -> int:
+    """The utterance whose input drives utterance i in the mismatched test: the next one of its group."""
+    return (i + 1) % n
+
+
 def mismatched(for_group, test: TestSet, group: str) -> list[np.ndarray]:
     """Predictions for each utterance driven by the next utterance's audio (and speaker), fitted to its length."""
     p, us = for_group(group), test.utts[group]
+    if len(us) < 2:
+        raise HeadposeError(None, f"the mismatched test needs 2 or more test utterances of {group}, got {len(us)}")
     out = []
     for i, u in enumerate(us):
-        j = (i + 1) % len(us)
+        j = _partner(i, len(us))
         sp = test.speaker[group][j]
         out.append(p(u, fit_length(test.features[us[j].utt_id], u.n_frames), None if sp is None else fit_length(sp, u.n_frames)))
     return out
 
 
+def mismatched_truth(preds: dict[str, list[np.ndarray]], test: TestSet) -> dict[str, list[np.ndarray]]:
+    """A reference row's mismatched predictions: each utterance gets the next one's (1, T_j, 3), fitted to its length."""
+    return {g: [fit_length(ps[_partner(i, len(ps))][0], u.n_frames)[None] for i, u in enumerate(test.utts[g])]
+            for g, ps in preds.items() if len(ps) >= 2}
+
+
 def ceiling_predictions(test: TestSet, groups) -> dict[str, list[np.ndarray]]:
     """The generator's alternative 0 of every utterance, as if it were a prediction (1, T, 3)."""
-    return {g: [a[:1] for a in test.alternatives[g]] for g in groups}
+    return {g: [a[:1] for a in test.alternatives[g]] for g in groups if test.utts[g]}
+
+
+def conditional_mean_predictions(test: TestSet, groups) -> dict[str, list[np.ndarray]]:
+    """E[motion | speech] of every utterance, estimated by the mean of its K true alternatives (1, T, 3)."""
+    # the mean of K draws keeps 1/K of the unexplained (within-speech) variance (module docstring); its best
+    # CCC and least DTW are taken against K - 1 of the alternatives it averages, a small advantage of 1/K each
+    return {g: [a.mean(0, keepdims=True) for a in test.alternatives[g]] for g in groups if test.utts[g]}
+
+
+def recorded_table1(test: TestSet, groups=GROUPS) -> dict:
+    """Table 1 of the recorded test utterances themselves: the reference of the Tables 2-4 ratios."""
+    return stats.table1({g: test.true[g] for g in groups})
+
+
+def reference_tables(test: TestSet) -> dict[str, dict]:
+    """Table 1 of the recorded test utterances and, with the truth, of the true alternative and the conditional mean."""
+    out = {"recorded": recorded_table1(test)}
+    if test.alternatives is not None:
+        for name, preds in (("true alternative", ceiling_predictions(test, GROUPS)),
+                            ("conditional mean", conditional_mean_predictions(test, GROUPS))):
+            out[name] = stats.table1({g: [p[0] for p in preds.get(g, [])] for g in GROUPS})
+    return out
 
 
 def mse_floor(test: TestSet, groups) -> float | None:
@@ -279,22 +371,33 @@ def mse_floor(test: TestSet, groups) -> float | None:
     return float(floor_mse([t for g in groups for t in test.true[g]], [a for g in groups for a in test.alternatives[g]]).mean())
 
 
-def score(preds: dict[str, list[np.ndarray]], test: TestSet, floor: float | None, corpus_table: dict,
+def _pooled_mse(preds: dict[str, list[np.ndarray]], test: TestSet, groups) -> float:
+    """MSE of sample 0 against the recording over every frame of the groups' test utterances."""
+    return float(np.mean(np.concatenate([(p[0] - t) ** 2 for g in groups for p, t in zip(preds[g], test.true[g])])))
+
+
+def score(preds: dict[str, list[np.ndarray]], test: TestSet, floor: float | None, corpus_table: dict | None = None,
           mismatched_preds: dict[str, list[np.ndarray]] | None = None, dtw_step: int = 3, band: float = 20) -> dict:
     """The metric columns of one row over the groups it has predictions for (normalised units unless named)."""
+    # corpus_table: the Table 1 "stats |log|" reads the delta statistics against, by default that of the same
+    # recorded test utterances (`recorded_table1`); mismatched_preds: the same row driven by other utterances' input
     gs = list(preds)
     first = [p[0] for g in gs for p in preds[g]]  # sample 0 of every utterance, (T, 3) each
     true = [t for g in gs for t in test.true[g]]
-    row = {"MSE": float(np.mean(np.concatenate([(p - t) ** 2 for p, t in zip(first, true)])))}
+    row = {"MSE": _pooled_mse(preds, test, gs)}
     row["MSE / floor"] = row["MSE"] / floor if floor else np.nan
     row["MSE deg2"] = float(np.mean(np.concatenate([(p - t) ** 2 for p, t in zip(first, true)]).mean(0) * test.std_deg ** 2))
+    mm = [g for g in gs if mismatched_preds is not None and g in mismatched_preds]
+    if mm:  # does the right input help? 1 for a row that ignores it
+        row["mismatch / MSE"] = _pooled_mse(mismatched_preds, test, mm) / _pooled_mse(preds, test, mm)
     fd = metrics.frechet_suite(first, true, FPS)
     row.update({"FD pose": fd["pose"], "FD d1": fd["delta1"], "FD d2": fd["delta2"]})
     h = metrics.motion_hellinger(first, true, FPS)
     row.update({"H speed": h["speed"], "H accel": h["acceleration"]})
     row["speed deg/s"] = float(np.mean([np.linalg.norm(metrics.velocity(p * test.std_deg), axis=1).mean() for p in first]))
+    reference = recorded_table1(test, gs) if corpus_table is None else corpus_table
     ours = stats.table1({g: [p[0] for p in preds[g]] for g in gs})
-    ratio = np.array([[np.array(ours[g][d]) / np.array(corpus_table[g][d]) for d in ("delta1", "delta2")] for g in gs])
+    ratio = np.array([[np.array(ours[g][d]) / np.array(reference[g][d]) for d in ("delta1", "delta2")] for g in gs])
     with np.errstate(divide="ignore"):
         row["stats |log|"] = float(np.abs(np.log(ratio)).mean())  # inf for a still prediction (no deltas at all)
     if test.alternatives is not None:
@@ -305,16 +408,12 @@ def score(preds: dict[str, list[np.ndarray]], test: TestSet, floor: float | None
         spreads = [(metrics.pairwise_distance(p) if len(p) > 1 else 0.0) / metrics.pairwise_distance(a[1:])
                    for g in gs for p, a in zip(preds[g], test.alternatives[g])]
         row["spread / true"] = float(np.mean(spreads))
-    # does the motion change with the input? the spread across utterances, against that of the recordings
-    row["inputs / true"] = metrics.spread_across_inputs(first) / metrics.spread_across_inputs(true)
     listeners = [g for g in gs if g.startswith("listener")]
-    if listeners:
-        ev = {g: [coupling.prosodic_events(test.features[u.utt_id]) for u in test.utts[g]] for g in listeners}
-        row["coupling"] = float(np.mean([coupling.coupling_score(p[0][:, 0], e)[0]
-                                         for g in listeners for p, e in zip(preds[g], ev[g])]))
-        if mismatched_preds is not None:
-            row["mismatched"] = float(np.mean([coupling.coupling_score(p[0][:, 0], e)[0]
-                                               for g in listeners for p, e in zip(mismatched_preds[g], ev[g])]))
+    if listeners:  # the nod (x) against the speaker's cues (coupling.pause_falls), read beside the recorded listener's
+        feats = [test.features[u.utt_id] for g in listeners for u in test.utts[g]]
+        row["coupling"] = coupling.mean_coupling([p[0][:, 0] for g in listeners for p in preds[g]], feats)
+        if all(g in mm for g in listeners):
+            row["mismatched"] = coupling.mean_coupling([p[0][:, 0] for g in listeners for p in mismatched_preds[g]], feats)
     return row
 
 
@@ -323,23 +422,23 @@ def format_summary(rows: dict[str, dict], title: str = "") -> str:
     cols = [m for m in METRICS if any(m in r for r in rows.values())]
     arrow = {"low": "(lower)", "high": "(higher)", "one": "(near 1)", "truth": "(as true)", "context": "(vs coupling)"}
     lines = [title] if title else []
-    lines.append(f"{'':<18}" + "".join(f"{c:>14}" for c in cols))
-    lines.append(f"{'':<18}" + "".join(f"{arrow[METRICS[c]]:>14}" for c in cols))
+    lines.append(f"{'':<18}" + "".join(f"{c:>15}" for c in cols))
+    lines.append(f"{'':<18}" + "".join(f"{arrow[METRICS[c]]:>15}" for c in cols))
     for name, r in rows.items():
-        lines.append(f"{name:<18}" + "".join(f"{r[c]:14.3f}" if c in r and not np.isnan(r[c]) else f"{'-':>14}" for c in cols))
+        lines.append(f"{name:<18}" + "".join(f"{r[c]:15.3f}" if c in r and not np.isnan(r[c]) else f"{'-':>15}" for c in cols))
     return "\n".join(lines)
 
 
-def winners(rows: dict[str, dict], exclude=("true alternative",)) -> dict[str, str]:
-    """metric -> the best row by the metric's direction (the ceiling rows excluded); "as true" is nearest the truth row."""
+def winners(rows: dict[str, dict], exclude=REFERENCE_ROWS) -> dict[str, str]:
+    """metric -> the best row by the metric's direction, the reference rows excluded; "as true": nearest its TRUTH_ROW."""
     out = {}
     for m, way in METRICS.items():
         cand = {k: r[m] for k, r in rows.items() if k not in exclude and m in r and np.isfinite(r[m])}
         if not cand or way == "context":
             continue
         if way == "truth":
-            ref = next((r[m] for k, r in rows.items() if k in exclude and m in r), None)
-            if ref is None:
+            ref = rows.get(TRUTH_ROW[m], {}).get(m)
+            if ref is None or not np.isfinite(ref) or ref <= 0:
                 continue
             out[m] = min(cand, key=lambda k: abs(np.log(cand[k] / ref)) if cand[k] > 0 else np.inf)
         elif way == "one":
@@ -349,26 +448,44 @@ def winners(rows: dict[str, dict], exclude=("true alternative",)) -> dict[str, s
     return out
 
 
-def predictors(models: dict, prepared, store, train: list[Utterance], n_samples: int, seed: int = 0) -> dict:
-    """Every row's predictor (group -> predictor): the three models, then the baselines."""
-    return {"BLSTM": model_predictor("BLSTM", models, prepared), "prior motion": model_predictor("prior motion", models, prepared),
-            "CVAE": model_predictor("CVAE", models, prepared, n_samples, seed),
+def relative_fd(rows: dict[str, dict], ceiling: str = "true alternative") -> dict[str, dict]:
+    """The rows with each Fréchet distance as a multiple of the ceiling row's ("FD d2 / true"); as they are without it."""
+    if ceiling not in rows:
+        return rows
+    ref = rows[ceiling]
+    return {name: {(f"{k} / true" if k in FD else k): (v / ref[k] if k in FD else v) for k, v in r.items()}
+            for name, r in rows.items()}
+
+
+def predictors(models: dict, prepared, store, train: list[Utterance], n_samples: int, seed: int = 0,
+               hop: int | None = None) -> dict:
+    """Every row's predictor (group -> predictor): the three models (windows `hop` apart), then the baselines."""
+    return {"BLSTM": model_predictor("BLSTM", models, prepared, hop=hop),
+            "prior motion": model_predictor("prior motion", models, prepared),
+            "CVAE": model_predictor("CVAE", models, prepared, n_samples, seed, hop),
             "mean pose": mean_pose_predictor(prepared, train), "random clip": random_clip_predictor(prepared, train, seed),
             "nearest neighbour": nearest_neighbour_predictor(prepared, store, train), "copy speaker": copy_speaker_predictor()}
 
 
-def evaluate(rows_from: dict, test: TestSet, corpus_table: dict) -> dict[str, dict[str, dict]]:
-    """role -> row -> metric: every predictor on the test set, plus the generator's ceiling where there is truth."""
+def evaluate(rows_from: dict, test: TestSet, corpus_table: dict | None = None) -> dict[str, dict[str, dict]]:
+    """role -> row -> metric: every predictor on its own and on mismatched input, then the reference rows."""
+    # corpus_table: as in `score`, by default the Table 1 of the recorded test utterances of each role
     out = {}
     for role, groups in ROLE_GROUPS.items():
         floor, rows = mse_floor(test, groups), {}
         for name, for_group in rows_from.items():
             preds = run_predictor(for_group, test, groups)
             if preds:
-                mm = {g: mismatched(for_group, test, g) for g in preds} if role == "listener" else None
+                mm = {g: mismatched(for_group, test, g) for g in preds if len(test.utts[g]) >= 2}
                 rows[name] = score(preds, test, floor, corpus_table, mm)
-        if test.alternatives is not None:
-            rows["true alternative"] = score(ceiling_predictions(test, groups), test, floor, corpus_table)
+        if test.alternatives is not None and any(test.utts[g] for g in groups):
+            for name, make in (("true alternative", ceiling_predictions), ("conditional mean", conditional_mean_predictions)):
+                preds = make(test, groups)
+                rows[name] = score(preds, test, floor, corpus_table, mismatched_truth(preds, test))
             rows["true alternative"].pop("spread / true")  # one draw against the others: not a diversity measure
-        out[role] = rows
+        listeners = [g for g in groups if g.startswith("listener") and test.utts[g]]
+        if listeners:  # the recorded listener's own coupling to its speaker's cues: what "as true" means
+            rows["recorded"] = {"coupling": coupling.mean_coupling(
+                [t[:, 0] for g in listeners for t in test.true[g]], [test.features[u.utt_id] for g in listeners for u in test.utts[g]])}
+        out[role] = relative_fd(rows)
     return out

@@ -116,7 +116,7 @@ def calibrate(base_styles: dict, seed: int = 1234, n_sessions: int = 40, utts: i
     if verbose:
         print(f"final: ratio {ratio.min():.3f}..{ratio.max():.3f}, global std {sd.round(2)} degrees")
         print(stats.format_side_by_side(dict(zip(stats.GROUPS, ({"delta1": t[0], "delta2": t[1]} for t in table))),
-                                        paper.load_paper_tables()["table1_corpus"]))
+                                        paper.load_paper_tables()["table1_corpus"], label="paper"))
     return styles, ratio
 
 

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from headpose_lib.core import paper
+from headpose_lib.core.errors import HeadposeError
 from headpose_lib.corpus import stats
 
 
@@ -38,6 +39,18 @@ def test_paper_tables_load_and_ratio():
     assert stats.as_array(t1).shape == (4, 2, 3)
     np.testing.assert_allclose(stats.ratio_table(t1, t1), 1.0)
     assert "ratio" in stats.format_side_by_side(t1, t1)
+
+
+def test_side_by_side_names_its_reference():
+    t1 = paper.load_paper_tables()["table1_corpus"]
+    header = lambda text: text.splitlines()[1].split()  # the line under the axes
+    assert header(stats.format_side_by_side(t1, t1, label="paper")) == ["ours", "paper", "ratio"] * 3
+    ours = stats.format_side_by_side(t1, t1, label="test")  # our own Table 1 of the test utterances
+    assert header(ours) == ["ours", "test", "ratio"] * 3 and "paper" not in ours  # the old header said "paper" always
+    assert "paper" not in stats.format_side_by_side(t1, t1)  # the default names no source it cannot know
+    assert len({len(line) for line in stats.format_side_by_side(t1, t1, label="recorded").splitlines()}) == 1  # aligned
+    with pytest.raises(HeadposeError, match="label must be one word"):
+        stats.format_side_by_side(t1, t1, label="our corpus")
 
 
 def _in_band(ratio, band=stats.SMOOTHER) -> bool:

@@ -1,0 +1,49 @@
+"""Recombining the span predictions the paper's way (section 7) and ours, and what the difference does to Table 1.
+
+The paper presents an utterance to the network and "each resulting motion coefficient has 1 to k values, of
+which we take the mean": windows side by side, hop = n_steps, so a frame averages at most k predictions.
+`windows.predict_utterance` slides its windows by the training hop unless told otherwise (8 of 64 steps in
+the notebooks, so up to 8k predictions a frame; 12 of 129 in the paper run, up to 11k), and the mean of more
+predictions that disagree is smoother. `paper_predict` predicts the paper's way, with the same functions and
+hop = n_steps: only the last window, aligned to the end of the utterance, overlaps the one before it, so the
+frames of that overlap get up to 2k values. `compare` puts the two side by side on the same utterances.
+Which one the tables use: `scoring.model_predictor(..., hop=None)` is ours, hop=`paper_hop(cfg)` the paper's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from headpose_lib.core.errors import HeadposeError
+from headpose_lib.corpus import stats
+from headpose_lib.models.windows import WindowConfig, predict_utterance
+
+__all__ = ["compare", "paper_hop", "paper_predict"]
+
+
+def paper_hop(cfg: WindowConfig) -> int:
+    """The paper's stride between inference windows: a whole window, n_steps."""
+    return cfg.n_steps
+
+
+def paper_predict(model, features: np.ndarray, cfg: WindowConfig) -> tuple[np.ndarray, dict]:
+    """The mean trajectory (T, 3) of windows side by side (1 to k values a frame), and predict_utterance's rest."""
+    return predict_utterance(model, features, cfg, paper_hop(cfg))
+
+
+def compare(model, features: Sequence[np.ndarray], cfg: WindowConfig, hop: int | None = None) -> dict:
+    """Table 1 cells of the paper's recombination and ours (windows `hop` apart) on the same utterances, and their ratio."""
+    # ratio: ours / the paper's per delta and axis (2, 3), below 1 where averaging more predictions smooths;
+    # per frame: the mean and the largest number of predictions a frame averages, each way
+    if not len(features):
+        raise HeadposeError(None, "compare needs the features of at least one utterance")
+    out = {}
+    for name, h in (("ours", hop), ("paper", paper_hop(cfg))):
+        runs = [predict_utterance(model, f, cfg, h) for f in features]  # (T, 3) and the rest, each
+        counts = np.concatenate([extra["count"] for _, extra in runs])  # (sum T,)
+        out[name] = stats.table1({name: [mean for mean, _ in runs]})[name]
+        out[f"{name} per frame"] = {"mean": float(counts.mean()), "max": int(counts.max())}
+    out["ratio"] = np.array([np.divide(out["ours"][d], out["paper"][d]) for d in ("delta1", "delta2")])  # (2, 3)
+    return out
