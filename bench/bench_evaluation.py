@@ -17,7 +17,6 @@ import time
 
 import torch
 
-from headpose_lib.corpus import splits, stats
 from headpose_lib.corpus.load import load_corpus
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.evaluation import scoring as ev
@@ -38,14 +37,13 @@ def main(argv=None) -> None:
     corpus, prepared = load_corpus(args.corpus), ensure_prepared(args.corpus)
     store, split = ensure_features(args.corpus), ensure_splits(args.corpus)
     models = ev.ensure_models(args.corpus, ev.Sizes(), progress=False)
-    table = stats.table1(prepared.groups())
     train, test_u = split.of("train"), split.of("test")
     times = []
     for _ in range(args.repeats):
         t0 = time.perf_counter()
         rows_from = ev.predictors(models, prepared, store, train, args.samples)
         test = ev.build_test_set(corpus, prepared, store, test_u, args.alternatives)
-        ev.evaluate(rows_from, test, table)
+        ev.evaluate(rows_from, test)
         times.append(time.perf_counter() - t0)
     print(f"{len(test_u)} test utterances, {len(rows_from)} rows, {args.samples} CVAE samples, "
           f"{args.alternatives if corpus.synthetic else 0} alternatives: median {statistics.median(times):.1f} s "

@@ -27,8 +27,7 @@ from headpose_lib.corpus.stats import delta
 NEAR_ONE = (0.5, 2.0)
 
 __all__ = ["FPS", "acceleration", "best_of_set", "ccc", "dtw_distance", "frechet_distance", "frechet_suite",
-           "histogram_hellinger", "motion_hellinger", "mse", "pairwise_distance", "ratio_to_floor",
-           "spread_across_inputs", "velocity"]
+           "histogram_hellinger", "motion_hellinger", "mse", "pairwise_distance", "ratio_to_floor", "velocity"]
 
 
 def _frames(x, name: str, min_len: int = 1) -> np.ndarray:
@@ -151,18 +150,6 @@ def pairwise_distance(samples) -> float:
     if s.ndim != 3 or s.shape[0] < 2:
         raise ValueError(f"samples must be an (S, T, d) array with S >= 2, got shape {s.shape}")
     return float(np.mean([_rms(s[i], s[j]) for i, j in combinations(range(len(s)), 2)]))
-
-
-def spread_across_inputs(tracks: Sequence) -> float:
-    """Mean pairwise RMS distance between tracks for different inputs, each mean-removed, cut to the shortest."""
-    # our definition: a model that ignores its input makes the same movement for every utterance. Remove each
-    # track's mean pose (a per-utterance offset is not movement), keep the first min(T_i) frames of each and
-    # take the mean RMS distance over all pairs. Compare with the same number for the true tracks.
-    if len(tracks) < 2:
-        raise ValueError(f"tracks must hold at least 2 tracks, got {len(tracks)}")
-    ts = [_frames(t, "each track") for t in tracks]
-    n = min(len(t) for t in ts)
-    return pairwise_distance(np.stack([t[:n] - t.mean(0) for t in ts]))  # (S, n, d)
 
 
 # ---------------------------------------------------------------- scoring against several answers

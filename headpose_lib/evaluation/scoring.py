@@ -283,17 +283,27 @@ class TestSet:
     std_deg: np.ndarray                         # (3,) degrees per normalised unit
 
 
+def served(prepared, utterances: list[Utterance]) -> dict[str, list[Utterance]]:
+    """group -> the utterances whose track of the group's role is kept, the ones each group is scored on."""
+    return {g: [u for u in setup_utterances(utterances, g) if prepared.usable(u, g.split("_")[0])] for g in GROUPS}
+
+
+def recorded_tracks(prepared, utterances: list[Utterance]) -> dict[str, list[np.ndarray]]:
+    """group -> the recorded tracks (T, 3) of its `served` utterances: stats.table1 of them is their Table 1."""
+    return {g: [prepared.track(u, g.split("_")[0]) for u in us] for g, us in served(prepared, utterances).items()}
+
+
 def build_test_set(corpus, prepared, store, test: list[Utterance], k: int) -> TestSet:
     """The test split's tracks, features and (on a synthetic corpus) K true alternatives per utterance and role."""
     from headpose_lib.synthetic import truth
-    utts = {g: [u for u in setup_utterances(test, g) if prepared.usable(u, g.split("_")[0])] for g in GROUPS}
+    utts = served(prepared, test)
     alts = None
     if corpus.synthetic:
         alts = {}
         for role, groups in ROLE_GROUPS.items():
             by_id = truth.alternatives_by_utterance(corpus, prepared, [u for g in groups for u in utts[g]], role, k)
             alts.update({g: [by_id[u.utt_id] for u in utts[g]] for g in groups})
-    return TestSet(utts, {g: [prepared.track(u, g.split("_")[0]) for u in us] for g, us in utts.items()},
+    return TestSet(utts, recorded_tracks(prepared, test),
                    {g: [prepared.track(u, "speaker") if prepared.usable(u, "speaker") else None for u in us]
                     for g, us in utts.items()},
                    {u.utt_id: store.utterance(u) for u in test}, alts, np.asarray(prepared.std))

@@ -119,14 +119,6 @@ def test_pairwise_distance():
     assert metrics.pairwise_distance(np.stack([x, x + 1, x + 2])) == pytest.approx(4 / 3)
 
 
-def test_spread_across_inputs_ignores_offsets():
-    rng = np.random.default_rng(7)
-    move = rng.normal(size=(50, 3))
-    assert metrics.spread_across_inputs([move + 3.0, move - 1.0, move[:40]]) == pytest.approx(0.0, abs=0.3)
-    assert metrics.spread_across_inputs([move + 3.0, move - 1.0]) == pytest.approx(0.0, abs=1e-12)
-    assert metrics.spread_across_inputs([move, rng.normal(size=(60, 3))]) > 1.0
-
-
 def test_ccc_identical_negated_scaled():
     rng = np.random.default_rng(8)
     a = rng.normal(size=(500, 3))

@@ -52,3 +52,14 @@ def test_windows_that_agree_give_the_same_statistics_either_way():
     np.testing.assert_allclose(out["ratio"], 1.0, rtol=1e-4)
     with pytest.raises(HeadposeError, match="at least one utterance"):
         recombination.compare(_Spans(0.0), [], CFG)
+
+
+def test_the_summary_rows_can_predict_the_papers_way(tiny_corpus):
+    from headpose_lib.corpus.prepare import ensure_prepared
+    from headpose_lib.evaluation import scoring
+    models = {"BLSTM": {"speaker_A": _Spans(0.3)}, "prior motion": {}, "CVAE": {}, "window": CFG}
+    f = _features(300)
+    rows = {hop: scoring.model_predictor("BLSTM", models, ensure_prepared(tiny_corpus), hop=hop)("speaker_A")
+            for hop in (None, recombination.paper_hop(CFG))}
+    np.testing.assert_array_equal(rows[CFG.n_steps](None, f, None)[0], recombination.paper_predict(_Spans(0.3), f, CFG)[0])
+    assert not np.allclose(rows[None](None, f, None), rows[CFG.n_steps](None, f, None))  # ours by default: not the paper's

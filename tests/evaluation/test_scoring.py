@@ -80,6 +80,19 @@ def _speech(rng, T: int) -> np.ndarray:
     return np.concatenate(parts)[:T, None] + 0.05 * rng.normal(size=(T, 40))
 
 
+def test_recorded_tracks_are_those_of_the_kept_utterances(faulty_corpus):
+    prepared = ensure_prepared(faulty_corpus)
+    every = prepared.utterances(kept=False)
+    tracks, utts = ev.recorded_tracks(prepared, every), ev.served(prepared, every)
+    for g in stats.GROUPS:
+        role = g.split("_")[0]
+        assert [len(t) for t in tracks[g]] == [u.n_frames for u in utts[g]]
+        assert all(prepared.usable(u, role) and ev.group_of(u, role) == g for u in utts[g])
+    # negative control: the utterances whose track of a role was dropped serve no group of that role
+    dropped = [(u, role) for u in every for role in ("speaker", "listener") if not prepared.usable(u, role)]
+    assert dropped and all(u not in utts[ev.group_of(u, role)] for u, role in dropped)
+
+
 def _fake_test(rng, n=4, T=120, k=5):
     utts = {g: [Utterance(f"{g}{i}", "s0", "A" if g in ("speaker_A", "listener_B") else "B", 0, T)
                 for i in range(n)] for g in stats.GROUPS}
