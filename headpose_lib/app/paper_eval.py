@@ -14,6 +14,7 @@ import torch
 
 from headpose_lib.corpus import stats
 from headpose_lib.corpus.load import load_corpus
+from headpose_lib.evaluation.recombination import paper_hop
 from headpose_lib.evaluation import metrics, scoring
 from headpose_lib.models import cvae, prior_motion
 from headpose_lib.models.registry import SETUPS, setup_utterances
@@ -52,11 +53,11 @@ def predict(family: str, model, ckpt: dict, prepared, u, features: np.ndarray, n
     """Predictions (S, T, 3) of one test utterance: S = 1 but for CVAE samples."""
     w = WindowConfig(**ckpt["extra"]["window"])
     if family == "blstm":
-        return predict_utterance(model, features, w)[0][None]
+        return predict_utterance(model, features, w, paper_hop(w))[0][None]  # the paper's recombination
     if family == "prior_motion":
         s = prior_motion.start_motion(prepared, u, ckpt["extra"]["role"], model.config.n_prior, removed)
         return prior_motion.rollout(model, features, s, w.n_steps)[0][None]
-    return cvae.sample_utterance(model, features, w, n_samples, scoring.utterance_seed(seed, u))[0]
+    return cvae.sample_utterance(model, features, w, n_samples, scoring.utterance_seed(seed, u), hop=paper_hop(w))[0]
 
 
 def boot(per_utt_num: np.ndarray, per_utt_den: np.ndarray, n_boot: int, seed: int = 0) -> list[float]:
@@ -157,30 +158,22 @@ def summary_with_intervals(root, prepared, store, split, paths: dict, cfg) -> di
     test = split.of("test")
     ts = scoring.build_test_set(corpus, prepared, store, test, cfg.n_alternatives)
     rows_from = scoring.predictors(models, prepared, store, split.of("train"), cfg.n_samples, cfg.seed)
-    table = stats.table1(prepared.groups())
     result = {}
     for role, groups in scoring.ROLE_GROUPS.items():
-        floor, rows = scoring.mse_floor(ts, groups), {}
-        preds_all = {}
-        for name, for_group in rows_from.items():
-            preds = scoring.run_predictor(for_group, ts, groups)
-            if preds:
-                preds_all[name] = preds
-                rows[name] = scoring.score(preds, ts, floor, table)
-        if ts.alternatives is not None:
-            preds_all["true alternative"] = scoring.ceiling_predictions(ts, groups)
-            rows["true alternative"] = scoring.score(preds_all["true alternative"], ts, floor, table)
-            rows["true alternative"].pop("spread / true", None)
+        floor = scoring.mse_floor(ts, groups)
+        preds, mm = scoring.role_predictions(rows_from, ts, groups)
+        rows = scoring.score_rows(preds, mm, ts, floor, groups)
         r = np.random.default_rng(cfg.seed)
         draws = []
-        for _ in range(cfg.n_boot):
+        for _ in range(cfg.n_boot):  # the test utterances drawn with replacement, every row's predictions kept
             pick = {g: r.integers(0, len(ts.utts[g]), len(ts.utts[g])) for g in groups if ts.utts[g]}
             sub = scoring.TestSet({g: [ts.utts[g][i] for i in ix] for g, ix in pick.items()},
                                   {g: [ts.true[g][i] for i in ix] for g, ix in pick.items()},
                                   {g: [ts.speaker[g][i] for i in ix] for g, ix in pick.items()}, ts.features, None,
                                   ts.std_deg)
-            draws.append({name: scoring.score({g: [p[g][i] for i in ix] for g, ix in pick.items() if g in p}, sub,
-                                              floor, table) for name, p in preds_all.items()})
+            take = lambda p: {g: [p[g][i] for i in ix] for g, ix in pick.items() if g in p}  # noqa: E731
+            draws.append(scoring.score_rows({n: take(p) for n, p in preds.items()}, {n: take(m) for n, m in mm.items()},
+                                            sub, floor, groups))
         result[role] = {}
         for name, row in rows.items():
             result[role][name] = {}

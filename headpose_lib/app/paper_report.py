@@ -188,6 +188,24 @@ the paper's 7e4-3e5), batches of 128 under bfloat16 autocast (`bench/bench_autoc
 as float32 within the seeds' spread). The wall time of every model is in the table."""
 
 
+SUMMARY_METRICS = ("MSE / floor", "mismatch / MSE", "FD d1 / true", "speed deg/s", "stats |log|", "spread / true", "coupling")
+
+
+def summary_tables(summary: dict) -> list[str]:
+    """Notebook 08's summary at this scale as markdown, a table per role: value [95% bootstrap interval]."""
+    lines = []
+    for role, rows in summary.items():
+        cols = [m for m in SUMMARY_METRICS if any(m in r for r in rows.values())]
+        lines += [f"## Notebook 08's summary, {role}s (test utterances, 95% bootstrap intervals)", "",
+                  "| row | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+        for name, r in rows.items():
+            cells = [("-" if m not in r else f"{r[m]['value']:.3f}" + (f" [{r[m]['ci'][0]:.3f}, {r[m]['ci'][1]:.3f}]"
+                      if r[m]["ci"] else "")) for m in cols]
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
+        lines.append("")
+    return lines
+
+
 def write_report(res: dict, out: Path) -> Path:
     """REPORT.md and the figures beside it."""
     paper = load_paper_tables()
@@ -223,6 +241,7 @@ def write_report(res: dict, out: Path) -> Path:
             lines += md_table(tables["test_conditional_mean"], tables["test_recorded"], paper["table1_corpus"],
                               paper["table1_corpus"], "The generator's conditional mean (the best MSE predictor) "
                               "on the test utterances; the paper column is its Table 1")
+    lines += summary_tables(res.get("evaluation", {}).get("summary", {}))
     lines += ["## The paper's claims at this scale", "", "| claim | at the paper's scale | numbers |", "|---|---|---|"]
     lines += [f"| {c} | {v} | {n} |" for c, v, n in claims(res)]
     lines += [""] + [f"![{p.stem}]({p.name})" for p in figs] + [""]

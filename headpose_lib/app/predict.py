@@ -67,13 +67,14 @@ def speech_features(path, feature_norm: dict, channel: int | str = "mean") -> np
 def predict_features(model, ckpt: dict, features: np.ndarray, n_samples: int = 1, seed: int = 0,
                      prior_deg: np.ndarray | None = None, path=None, bar=None) -> np.ndarray:
     """Rotation in degrees (S, T, 3) for normalised features (T, 40); prior_deg (P', 3) seeds the prior-motion model."""
+    from headpose_lib.evaluation.recombination import paper_hop
     from headpose_lib.models import cvae, prior_motion, windows
     extra, kind = check_request(ckpt, n_samples, prior_deg is not None, path), family(ckpt)
     wcfg = WindowConfig(**extra["window"])
     mean, std = np.asarray(extra["motion_norm"]["mean_deg"]), np.asarray(extra["motion_norm"]["std_deg"])  # (3,)
     torch.manual_seed(seed)
     if kind == "blstm":
-        out = windows.predict_utterance(model, features, wcfg, bar=bar)[0][None]  # (1, T, 3)
+        out = windows.predict_utterance(model, features, wcfg, paper_hop(wcfg), bar=bar)[0][None]  # (1, T, 3), the paper's way
     elif kind == "prior_motion":
         P = model.config.n_prior
         if prior_deg is None:
@@ -84,7 +85,8 @@ def predict_features(model, ckpt: dict, features: np.ndarray, n_samples: int = 1
         out = prior_motion.rollout(model, features, seed_n, wcfg.n_steps, bar=bar)[0][None]  # (1, T, 3)
     else:
         z = cvae.draw_z(n_samples, model.config.n_latent, seed)  # (S, n_latent)
-        out = np.stack([cvae.sample_utterance(model, features, wcfg, z=zi[None], bar=bar)[0][0] for zi in z])
+        out = np.stack([cvae.sample_utterance(model, features, wcfg, z=zi[None], hop=paper_hop(wcfg), bar=bar)[0][0]
+                        for zi in z])
     return (out * std + mean).astype(np.float32)  # (S, T, 3) degrees
 
 

@@ -7,7 +7,9 @@ the notebooks, so up to 8k predictions a frame; 12 of 129 in the paper run, up t
 predictions that disagree is smoother. `paper_predict` predicts the paper's way, with the same functions and
 hop = n_steps: only the last window, aligned to the end of the utterance, overlaps the one before it, so the
 frames of that overlap get up to 2k values. `compare` puts the two side by side on the same utterances.
-Which one the tables use: `scoring.model_predictor(..., hop=None)` is ours, hop=`paper_hop(cfg)` the paper's.
+They do not give the same statistics (ours is markedly smoother: notebook 05 measures by how much), so the
+tables use the paper's: `scoring.model_predictor` and `headpose predict` put the windows side by side unless
+given another hop (hop=cfg.hop is ours, the training stride).
 """
 
 from __future__ import annotations

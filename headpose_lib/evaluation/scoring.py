@@ -47,6 +47,7 @@ from headpose_lib.corpus import stats
 from headpose_lib.corpus.load import Utterance
 from headpose_lib.corpus.splits import NoData
 from headpose_lib.evaluation import coupling, metrics
+from headpose_lib.evaluation.recombination import paper_hop
 from headpose_lib.models import blstm, cvae, prior_motion
 from headpose_lib.models.registry import setup_utterances
 from headpose_lib.models.windows import WindowConfig, predict_utterance
@@ -176,6 +177,7 @@ def model_predictor(family: str, models: dict, prepared, n_samples: int = 1, see
                     hop: int | None = None) -> Callable[[str], Predictor]:
     """group -> predictor of one model family, in the setups of the paper's tables (hop: `recombination`)."""
     w = models["window"]
+    hop = paper_hop(w) if hop is None else hop  # the paper's recombination unless told otherwise
     removed = prior_motion.removed_frames(prepared)
 
     def for_group(group: str) -> Predictor | None:
@@ -469,7 +471,7 @@ def relative_fd(rows: dict[str, dict], ceiling: str = "true alternative") -> dic
 
 def predictors(models: dict, prepared, store, train: list[Utterance], n_samples: int, seed: int = 0,
                hop: int | None = None) -> dict:
-    """Every row's predictor (group -> predictor): the three models (windows `hop` apart), then the baselines."""
+    """Every row's predictor (group -> predictor): the three models (windows `hop` apart, default the paper's), then the baselines."""
     return {"BLSTM": model_predictor("BLSTM", models, prepared, hop=hop),
             "prior motion": model_predictor("prior motion", models, prepared),
             "CVAE": model_predictor("CVAE", models, prepared, n_samples, seed, hop),
@@ -477,25 +479,38 @@ def predictors(models: dict, prepared, store, train: list[Utterance], n_samples:
             "nearest neighbour": nearest_neighbour_predictor(prepared, store, train), "copy speaker": copy_speaker_predictor()}
 
 
+def role_predictions(rows_from: dict, test: TestSet, groups) -> tuple[dict, dict]:
+    """name -> group -> predictions of every row of one role (the reference rows too), and of the same rows on mismatched input."""
+    preds, mm = {}, {}
+    for name, for_group in rows_from.items():
+        p = run_predictor(for_group, test, groups)
+        if p:
+            preds[name] = p
+            mm[name] = {g: mismatched(for_group, test, g) for g in p if len(test.utts[g]) >= 2}
+    if test.alternatives is not None and any(test.utts[g] for g in groups):
+        for name, make in (("true alternative", ceiling_predictions), ("conditional mean", conditional_mean_predictions)):
+            preds[name] = make(test, groups)
+            mm[name] = mismatched_truth(preds[name], test)
+    return preds, mm
+
+
+def score_rows(preds: dict, mm: dict, test: TestSet, floor: float | None, groups, corpus_table: dict | None = None) -> dict:
+    """row -> metric for one role's predictions (`role_predictions`), the recorded listener's coupling beside them."""
+    rows = {name: score(p, test, floor, corpus_table, mm.get(name)) for name, p in preds.items()}
+    if "true alternative" in rows:
+        rows["true alternative"].pop("spread / true", None)  # one draw against the others: not a diversity measure
+    listeners = [g for g in groups if g.startswith("listener") and test.utts[g]]
+    if listeners:  # the recorded listener's own coupling to its speaker's cues: what "as true" means
+        rows["recorded"] = {"coupling": coupling.mean_coupling(
+            [t[:, 0] for g in listeners for t in test.true[g]], [test.features[u.utt_id] for g in listeners for u in test.utts[g]])}
+    return relative_fd(rows)
+
+
 def evaluate(rows_from: dict, test: TestSet, corpus_table: dict | None = None) -> dict[str, dict[str, dict]]:
     """role -> row -> metric: every predictor on its own and on mismatched input, then the reference rows."""
     # corpus_table: as in `score`, by default the Table 1 of the recorded test utterances of each role
     out = {}
     for role, groups in ROLE_GROUPS.items():
-        floor, rows = mse_floor(test, groups), {}
-        for name, for_group in rows_from.items():
-            preds = run_predictor(for_group, test, groups)
-            if preds:
-                mm = {g: mismatched(for_group, test, g) for g in preds if len(test.utts[g]) >= 2}
-                rows[name] = score(preds, test, floor, corpus_table, mm)
-        if test.alternatives is not None and any(test.utts[g] for g in groups):
-            for name, make in (("true alternative", ceiling_predictions), ("conditional mean", conditional_mean_predictions)):
-                preds = make(test, groups)
-                rows[name] = score(preds, test, floor, corpus_table, mismatched_truth(preds, test))
-            rows["true alternative"].pop("spread / true")  # one draw against the others: not a diversity measure
-        listeners = [g for g in groups if g.startswith("listener") and test.utts[g]]
-        if listeners:  # the recorded listener's own coupling to its speaker's cues: what "as true" means
-            rows["recorded"] = {"coupling": coupling.mean_coupling(
-                [t[:, 0] for g in listeners for t in test.true[g]], [test.features[u.utt_id] for g in listeners for u in test.utts[g]])}
-        out[role] = relative_fd(rows)
+        preds, mm = role_predictions(rows_from, test, groups)
+        out[role] = score_rows(preds, mm, test, mse_floor(test, groups), groups, corpus_table)
     return out

@@ -63,6 +63,8 @@ def test_the_evaluation_and_report_are_written(toy_run):
     assert mse["ci"] is None or mse["ci"][0] <= mse["value"] <= mse["ci"][1]
     report = (out / "REPORT.md").read_text()
     assert "## The paper's claims at this scale" in report and "| claim |" in report
+    assert "conditional mean" in ev["summary"]["speaker"] and "mismatch / MSE" in ev["summary"]["speaker"]["BLSTM"]
+    assert "## Notebook 08's summary, speakers" in report and "| mean pose |" in report
     assert (out / "mse_over_floor.png").is_file()
 
 

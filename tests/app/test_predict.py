@@ -67,7 +67,7 @@ def test_blstm_csv_has_a_row_per_frame_at_59_94_fps(ckpts, speech, tmp_path, cap
     from headpose_lib.models.windows import WindowConfig, predict_utterance
     model = MODELS["blstm"][0].eval()  # the module the fixture saved, not one rebuilt from the checkpoint
     feats = ((log_filterbank(load_audio(speech), 16000) + 8.0) / 3.0).astype(np.float32)  # the fixture's feature_norm
-    normalised = predict_utterance(model, feats, WindowConfig(n_steps=32, span_k=3, hop=8))[0]  # (T, 3)
+    normalised = predict_utterance(model, feats, WindowConfig(n_steps=32, span_k=3, hop=8), hop=32)[0]  # (T, 3), windows side by side
     degrees = normalised * np.array([4.0, 6.0, 2.0]) + np.array([1.0, -2.0, 0.5])  # the fixture's motion_norm, by hand
     np.testing.assert_allclose(read_motion(out), degrees, atol=2e-5)  # the file holds the model's output in degrees
 

@@ -60,6 +60,6 @@ def test_the_summary_rows_can_predict_the_papers_way(tiny_corpus):
     models = {"BLSTM": {"speaker_A": _Spans(0.3)}, "prior motion": {}, "CVAE": {}, "window": CFG}
     f = _features(300)
     rows = {hop: scoring.model_predictor("BLSTM", models, ensure_prepared(tiny_corpus), hop=hop)("speaker_A")
-            for hop in (None, recombination.paper_hop(CFG))}
-    np.testing.assert_array_equal(rows[CFG.n_steps](None, f, None)[0], recombination.paper_predict(_Spans(0.3), f, CFG)[0])
-    assert not np.allclose(rows[None](None, f, None), rows[CFG.n_steps](None, f, None))  # ours by default: not the paper's
+            for hop in (None, CFG.hop)}
+    np.testing.assert_array_equal(rows[None](None, f, None)[0], recombination.paper_predict(_Spans(0.3), f, CFG)[0])
+    assert not np.allclose(rows[None](None, f, None), rows[CFG.hop](None, f, None))  # the paper's by default, not ours
