@@ -32,9 +32,11 @@ CELLS = [f"Δ{d} {a}" for d in (1, 2) for a in AXIS_NAMES]  # the 6 columns of a
 NO_DATA = "lightgrey"
 
 
-def _colour(name: str, i: int) -> str:
-    """The colour of line i of a legend: black for the recording, the model colours in turn for the rest."""
-    return RECORDED_COLOUR if name == "recorded" else MODEL_COLOURS[i % len(MODEL_COLOURS)]
+def _colours(names) -> dict[str, str]:
+    """Line colours by name: black for "recorded", grey for the truth ("true ..."), the model colours in turn for the rest."""
+    models = [n for n in names if n != "recorded" and not n.startswith("true")]
+    return {n: RECORDED_COLOUR if n == "recorded" else TRUTH_COLOUR if n.startswith("true") else
+            MODEL_COLOURS[models.index(n) % len(MODEL_COLOURS)] for n in names}
 
 
 def _spectrogram(ax, audio: np.ndarray, t0: float, sr: int) -> None:
@@ -69,8 +71,9 @@ def prediction_panel(audio: np.ndarray, recorded: np.ndarray, predictions: Mappi
         plot_angles(rows, alternatives.mean(0), t, color=TRUTH_COLOUR, ls="--",
                     label=f"conditional mean ({len(alternatives)} alternatives)")
     plot_angles(rows, recorded, t, color=RECORDED_COLOUR, lw=1.2, label="recorded")
-    for i, (name, y) in enumerate(predictions.items()):
-        plot_angles(rows, y, t, color=_colour(name, i), lw=1.2, label=name)
+    colours = _colours(predictions)
+    for name, y in predictions.items():
+        plot_angles(rows, y, t, color=colours[name], lw=1.2, label=name)
     rows[0].legend(loc="upper right", fontsize="small", ncol=2)
     rows[-1].set_xlim(t[0], t[-1])
     fig.suptitle(title or "predicted against recorded head rotation, under the speech that drives it")
@@ -103,9 +106,10 @@ def energy_above(freqs: np.ndarray, psd: np.ndarray, hz: float, share: bool = Tr
 
 def plot_power_spectra(ax_row, spectra: Mapping[str, tuple[np.ndarray, np.ndarray]], unit: str = "degrees") -> None:
     """Log-log power spectra on three axes, one per rotation axis, one line per name of spectra (freqs, psd)."""
+    colours = _colours(spectra)  # a model has the colour here that it has in prediction_panel
     for k, ax in enumerate(np.ravel(ax_row)[:3]):
-        for i, (name, (freqs, psd)) in enumerate(spectra.items()):
-            ax.loglog(freqs[1:], psd[1:, k], color=_colour(name, i), label=name)  # 0 Hz has no place on a log axis
+        for name, (freqs, psd) in spectra.items():
+            ax.loglog(freqs[1:], psd[1:, k], color=colours[name], label=name)  # 0 Hz has no place on a log axis
         ax.set_xlabel("frequency (Hz)")
         ax.set_ylabel(f"power ({unit}²/Hz)")
         ax.set_title(AXIS_NAMES[k])

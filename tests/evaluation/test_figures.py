@@ -70,6 +70,8 @@ def test_power_spectra_plot_one_line_per_name():
         assert [l.get_label() for l in a.get_lines()] == ["recorded", "BLSTM"]
         assert a.get_xscale() == a.get_yscale() == "log" and "Hz" in a.get_xlabel() and "²/Hz" in a.get_ylabel()
     assert ax[0, 0].get_lines()[0].get_color() == "black"
+    panel = figures.prediction_panel(*panel_inputs()[:3])
+    assert ax[0, 0].get_lines()[1].get_color() == panel.axes[1].get_lines()[-1].get_color()  # BLSTM alike in both
 
 
 def test_the_paper_ratio_is_its_table_over_its_table1():
