@@ -8,6 +8,8 @@ records its settings, the commit, the corpus fingerprint, a fingerprint of the t
 time; a model whose entry matches the current settings, code and corpus, and whose shipped checkpoint is
 there, is not trained again. The shipped checkpoints (`results/paper/models/<family>-<setup>.pt`) hold
 float16 weights and what prediction needs, no optimizer state, and every number is computed from them.
+Once all eleven are there, every model is scored again and the evaluation and REPORT.md are written, all by
+the current evaluation code (which the code fingerprint leaves out: changing it never retrains).
 """
 
 from __future__ import annotations
@@ -223,6 +225,9 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
         if on_model is not None:
             on_model(key, res)
     if evaluate and all(model_path(out, f, s).is_file() for f, s in MODELS):
+        for family, setup in MODELS:  # every model scored again by the code that writes the evaluation beside it
+            res["models"][f"{family}/{setup}"]["test"] = paper_eval.score_model(root, prepared, store, split, family, setup,
+                                                                               model_path(out, family, setup), cfg)
         res["evaluation"] = paper_eval.evaluate_all(root, prepared, store, split,
                                                     {m: model_path(out, *m) for m in MODELS}, cfg)
         res["evaluated_at_commit"] = commit()
