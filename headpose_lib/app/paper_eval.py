@@ -60,14 +60,6 @@ def predict(family: str, model, ckpt: dict, prepared, u, features: np.ndarray, n
     return cvae.sample_utterance(model, features, w, n_samples, scoring.utterance_seed(seed, u), hop=paper_hop(w))[0]
 
 
-def boot(per_utt_num: np.ndarray, per_utt_den: np.ndarray, n_boot: int, seed: int = 0) -> list[float]:
-    """95% bootstrap interval of sum(num) / sum(den) over utterances."""
-    r = np.random.default_rng(seed)
-    idx = r.integers(0, len(per_utt_num), (n_boot, len(per_utt_num)))
-    vals = per_utt_num[idx].sum(1) / per_utt_den[idx].sum(1)
-    return [float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))]
-
-
 def score_model(root, prepared, store, split, family: str, setup: str, path, cfg) -> dict:
     """One shipped model on its groups' test utterances: MSE against the mean pose and the floor, its Table."""
     corpus = load_corpus(root)
@@ -115,15 +107,15 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
     n = np.asarray(frames, float)
     m, mp = np.asarray(sq["model"]), np.asarray(sq["mean pose"])
     out["mse"] = float(m.sum() / n.sum())
-    out["mse_ci"] = boot(m, n, cfg.n_boot)
+    out["mse_ci"] = metrics.bootstrap_ratio(m, n, cfg.n_boot)
     out["mean_pose_mse"] = float(mp.sum() / n.sum())
     out["over_mean_pose"] = float(m.sum() / mp.sum())
-    out["over_mean_pose_ci"] = boot(m, mp, cfg.n_boot)
+    out["over_mean_pose_ci"] = metrics.bootstrap_ratio(m, mp, cfg.n_boot)
     if sq["floor"]:
         f = np.asarray(sq["floor"])
         out["floor_mse"] = float(f.sum() / n.sum())
         out["over_floor"] = float(m.sum() / f.sum())
-        out["over_floor_ci"] = boot(m, f, cfg.n_boot)
+        out["over_floor_ci"] = metrics.bootstrap_ratio(m, f, cfg.n_boot)
     return out
 
 

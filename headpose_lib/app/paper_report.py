@@ -249,17 +249,21 @@ def write_report(res: dict, out: Path) -> Path:
     return out / "REPORT.md"
 
 
-def scale_summary(res: dict, family: str) -> str:
-    """The paper-scale results of one family as text, for the notebooks to show beside their CI-size numbers."""
+def scale_summary(res: dict, family: str, code_fp: str | None = None) -> str:
+    """The paper-scale results of one family as text, beside the notebooks' CI-size numbers; `*` marks older code."""
     rows = [(k, e) for k, e in res.get("models", {}).items() if e["family"] == family and "mse" in e["test"]]
     if not rows:
         return f"no paper-scale results for {family} yet: `make paper` writes them to results/paper/"
     lines = [f"paper scale ({family}, results/paper/results.json): test MSE [95%], MSE / mean pose, MSE / best achievable",
              f"{'setup':<14} {'epochs':>6} {'MSE':>22} {'/ mean pose':>12} {'/ best':>8}"]
+    older = False
     for k, e in rows:
-        t = e["test"]
-        lines.append(f"{e['setup']:<14} {e['epochs']:>6} {t['mse']:>9.3f} [{t['mse_ci'][0]:.3f}, {t['mse_ci'][1]:.3f}]"
+        t, mark = e["test"], "*" if code_fp is not None and e["code_fingerprint"] != code_fp else ""
+        older |= bool(mark)
+        lines.append(f"{e['setup'] + mark:<14} {e['epochs']:>6} {t['mse']:>9.3f} [{t['mse_ci'][0]:.3f}, {t['mse_ci'][1]:.3f}]"
                      f" {t['over_mean_pose']:>12.2f} {t.get('over_floor', float('nan')):>8.2f}")
+    if older:
+        lines.append("* trained by earlier training code (commit in results.json): `make paper` trains it again")
     table = family_table(res, family)
     ref = res.get("evaluation", {}).get("tables", {}).get("test_recorded")
     if table and ref:

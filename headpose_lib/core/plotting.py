@@ -10,6 +10,7 @@ from headpose_lib.core.conventions import FPS
 AXIS_NAMES = ("nod x", "yaw y", "roll z")
 ROLE_COLOURS = {"speaker": "tab:blue", "listener": "tab:orange"}
 ACTOR_COLOURS = {"A": "tab:red", "B": "tab:green"}
+GROUP_COLOURS = {"speaker_A": "tab:red", "speaker_B": "tab:green", "listener_A": "salmon", "listener_B": "lightgreen"}  # lighter: listening
 
 
 def figure(rows: int = 1, cols: int = 1, width: float = 10.0, row_height: float = 2.6, **kw):

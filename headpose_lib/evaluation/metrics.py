@@ -216,3 +216,13 @@ def ratio_to_floor(value, floor):
         raise ValueError(f"floor must be positive, got {floor}")
     out = np.asarray(value, dtype=float) / floor
     return float(out) if out.ndim == 0 else out
+
+
+def bootstrap_ratio(num, den, n_boot: int = 1000, seed: int = 0) -> list[float]:
+    """95% bootstrap interval of sum(num) / sum(den), the utterances (one num and den each) drawn with replacement."""
+    num, den = np.asarray(num, np.float64), np.asarray(den, np.float64)  # (U,) each
+    if num.shape != den.shape or num.ndim != 1 or not len(num):
+        raise ValueError(f"bootstrap_ratio needs two equal non-empty 1-d arrays, got {num.shape} and {den.shape}")
+    idx = np.random.default_rng(seed).integers(0, len(num), (n_boot, len(num)))  # (n_boot, U)
+    vals = num[idx].sum(1) / den[idx].sum(1)
+    return [float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))]

@@ -118,3 +118,12 @@ def test_committed_results_match_the_format_and_their_models_predict():
         from headpose_lib.app.predict import predict_features
         out = predict_features(model, ckpt, features)
         assert out.shape[-2:] == (300, 3) and np.isfinite(out).all()
+
+
+def test_the_notebooks_summary_marks_models_of_older_code(toy_run):
+    from headpose_lib.app import paper_report
+    corpus, out, res = toy_run
+    fp = res["models"]["blstm/speaker_A"]["code_fingerprint"]
+    assert "earlier training code" not in paper_report.scale_summary(res, "blstm", fp)
+    older = paper_report.scale_summary(res, "blstm", "0" * 16)
+    assert "speaker_A*" in older and "earlier training code" in older

@@ -231,3 +231,15 @@ def test_spread_near_the_truth_fails_for_identical_or_wildly_spread_samples():
     assert metrics.NEAR_ONE[0] < ratio["similar"] < metrics.NEAR_ONE[1]
     assert ratio["identical"] == 0 and not metrics.NEAR_ONE[0] < ratio["identical"] < metrics.NEAR_ONE[1]
     assert not metrics.NEAR_ONE[0] < ratio["wild"] < metrics.NEAR_ONE[1]
+
+
+def test_bootstrap_ratio_brackets_the_ratio_and_is_seeded():
+    rng = np.random.default_rng(1)
+    num, den = rng.uniform(1, 3, 40), rng.uniform(1, 3, 40)  # utterances of differing error
+    lo, hi = metrics.bootstrap_ratio(num, den, 500, seed=2)
+    assert lo < num.sum() / den.sum() < hi and hi - lo > 0.05
+    assert metrics.bootstrap_ratio(num, den, 500, seed=2) == [lo, hi]
+    same = metrics.bootstrap_ratio(2 * den, den, 500)  # every utterance at ratio 2: no spread to draw from
+    assert same == pytest.approx([2.0, 2.0])
+    with pytest.raises(ValueError, match="equal non-empty"):
+        metrics.bootstrap_ratio(num, den[:-1])

@@ -107,10 +107,12 @@ def test_generator_json_records_the_recipe(tiny_corpus):
     assert set(info["styles"]) == {"0", "1"}
 
 
-def test_the_speech_explains_less_of_the_deltas_than_of_the_level(tiny_corpus):
+def test_the_speech_explains_the_speakers_fast_yaw_more_than_the_listeners_motion(tiny_corpus):
     c = load_corpus(tiny_corpus)
     level, d1 = truth.explained_variance(c, k=8), truth.explained_variance(c, k=8, order=1)
-    for g in ("speaker_A", "speaker_B"):  # the timing of the fast motion is not in the speech
-        assert (d1[g] < level[g]).all() and (d1[g] > -0.2).all()
+    for g in ("speaker_A", "speaker_B"):  # the yaw swings with every syllable, and the syllables are in the audio
+        assert d1[g][1] > 0.5 and not np.allclose(d1[g], level[g], atol=0.02)
+    speakers = np.mean([d1["speaker_A"], d1["speaker_B"]])
+    assert speakers > np.mean([d1["listener_A"], d1["listener_B"]]) + 0.2
     with pytest.raises(ValueError, match="order"):
         truth.explained_variance(c, k=2, order=3)
