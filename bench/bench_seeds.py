@@ -1,0 +1,70 @@
+"""How much the headline figures move between training seeds, beside how much they move between test utterances.
+
+Notebooks 05-08 train one seed per model at CI size, and give their headline figures with a bootstrap interval
+over the test utterances. Training three seeds of every model would not fit the notebooks' time, so this bench
+does it for the BLSTM setups of notebook 05 at its defaults: test MSE over the mean pose's, per seed (the
+paper's recombination), their mean and standard deviation, and seed 0's 95% bootstrap interval over the test
+utterances for comparison. Models land in the corpus's checkpoint cache, seed 0 being notebook 05's own.
+
+    OMP_NUM_THREADS=2 .venv/bin/python bench/bench_seeds.py                 # the quick corpus, seeds 0 1 2
+    OMP_NUM_THREADS=2 .venv/bin/python bench/bench_seeds.py --setups speaker_AB --seeds 0 1 2 3 4
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+from headpose_lib.core.paths import REPO_ROOT
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
+from headpose_lib.evaluation import metrics, recombination
+from headpose_lib.features.store import ensure_features
+from headpose_lib.models import blstm, registry, windows
+from headpose_lib.training import cache
+from headpose_lib.training.protocol import TrainConfig
+
+
+def per_utterance_errors(model, prepared, store, split, setup: str, cfg: windows.WindowConfig) -> np.ndarray:
+    """Summed squared error (2, U) of the model and of the training tracks' mean pose on each test utterance."""
+    role = registry.SETUPS[setup][0]
+    train = [v for v in registry.setup_utterances(split.of("train"), setup) if prepared.usable(v, role)]
+    base = np.concatenate([prepared.track(v, role) for v in train]).mean(0)  # (3,)
+    out = []
+    for v in [v for v in registry.setup_utterances(split.of("test"), setup) if prepared.usable(v, role)]:
+        y = prepared.track(v, role)                                              # (T, 3)
+        p = recombination.paper_predict(model, store.utterance(v), cfg)[0]       # (T, 3)
+        out.append((((p - y) ** 2).sum(), ((base - y) ** 2).sum()))
+    return np.array(out).T
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--corpus", default=str(REPO_ROOT / "data" / "synthetic"))
+    p.add_argument("--setups", nargs="*", default=["speaker_A", "speaker_B", "speaker_AB", "listener_AB"])
+    p.add_argument("--seeds", nargs="*", type=int, default=[0, 1, 2])
+    args = p.parse_args(argv)
+    torch.set_num_threads(2)
+    prepared, store, split = ensure_prepared(args.corpus), ensure_features(args.corpus), ensure_splits(args.corpus)
+    wcfg = windows.WindowConfig(n_steps=64, span_k=9, hop=8)          # notebook 05's defaults
+    mcfg = blstm.BLSTMConfig(n_hidden=32, n_layers=2, span_k=9)
+    print(f"{'setup':<12} {'MSE / mean pose per seed':<32} {'mean':>6} {'sd':>6}   seed 0: 95% over test utterances")
+    for setup in args.setups:
+        ratios, interval = [], None
+        for seed in args.seeds:
+            t0 = time.perf_counter()
+            model, _ = cache.ensure_blstm(args.corpus, setup, wcfg, mcfg, TrainConfig(patience=2, max_epochs=8, seed=seed),
+                                          32, progress=False)
+            per = per_utterance_errors(model, prepared, store, split, setup, wcfg)
+            ratios.append(per[0].sum() / per[1].sum())
+            interval = metrics.bootstrap_ratio(*per, 1000, 0) if seed == args.seeds[0] else interval
+            print(f"  {setup} seed {seed}: {ratios[-1]:.3f} ({time.perf_counter() - t0:.0f} s)", flush=True)
+        r = np.array(ratios)
+        print(f"{setup:<12} {' '.join(f'{x:.3f}' for x in r):<32} {r.mean():>6.3f} {r.std(ddof=1) if len(r) > 1 else 0:>6.3f}"
+              f"   [{interval[0]:.3f}, {interval[1]:.3f}]")
+
+
+if __name__ == "__main__":
+    main()
