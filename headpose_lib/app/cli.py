@@ -44,9 +44,9 @@ def _predict(args) -> None:
     model = args.model
     if model.startswith("paper:"):  # a shipped model of results/paper/ by its short name
         from headpose_lib.app.paper import resolve_model
-        model = resolve_model(model)
+        model = resolve_model(model, lookahead=args.lookahead)
     written, rot = predict_file(args.speech, from_cwd(model), args.role, args.out, args.samples, args.seed,
-                                _channel(args.channel), args.prior, progress=not args.quiet)
+                                _channel(args.channel), args.prior, progress=not args.quiet, lookahead=args.lookahead)
     print(f"wrote {rot.shape[1]} frames ({rot.shape[1] / FPS:.1f} s at 59.94 fps) of the {args.role}'s "
           f"head, {rot.shape[0]} sample(s), to {', '.join(map(str, written))} in {time.perf_counter() - t0:.2f} s")
 
@@ -65,11 +65,17 @@ def _train(args) -> None:
     from headpose_lib.core.paths import corpus_dir
     from headpose_lib.synthetic.generator import ensure_corpus
     from headpose_lib.training.cache import train_family
+    from headpose_lib.training.causal import train_causal
     corpus = ensure_corpus(corpus_dir(args.corpus))  # the default synthetic corpus is generated if missing
     t0 = time.perf_counter()
-    path, ckpt = train_family(corpus, args.family, args.setup, n_steps=args.n_steps, span_k=args.span_k,
-                              hop=args.hop, n_hidden=args.hidden, n_layers=args.layers, max_epochs=args.max_epochs,
-                              patience=args.patience, seed=args.seed, batch_size=args.batch_size)
+    sizes = dict(n_steps=args.n_steps, hop=args.hop, n_hidden=args.hidden, n_layers=args.layers,
+                 max_epochs=args.max_epochs, patience=args.patience, seed=args.seed, batch_size=args.batch_size)
+    if args.family == "causal":
+        path, ckpt = train_causal(corpus, args.setup, lookahead=6 if args.lookahead is None else args.lookahead, **sizes)
+    elif args.lookahead is not None:
+        raise HeadposeError(None, f"--lookahead is for the causal family; a {args.family} model reads the whole utterance")
+    else:
+        path, ckpt = train_family(corpus, args.family, args.setup, span_k=args.span_k, **sizes)
     h = ckpt["history"]
     print(f"{args.family} {args.setup}: {len(h)} epochs, best validation loss {min(r['val_loss'] for r in h):.4g}; "
           f"checkpoint {path} ({time.perf_counter() - t0:.0f} s)")
@@ -120,11 +126,14 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--channel", default="mean", help="'mean' of all channels, or a channel number (0 is the first)")
     pr.add_argument("--prior", type=Path, help="earlier motion (.csv or .npz in degrees) to start the prior-motion "
                                                 "model from; without it, it starts from rest")
+    pr.add_argument("--lookahead", type=int, help="causal models: frames of audio read past each head frame "
+                                                   "(picks paper:causal/<setup>'s model; a checkpoint must match)")
     pr.add_argument("--quiet", action="store_true", help="no progress bar")
     pr.set_defaults(func=_predict)
 
     tr = sub.add_parser("train", help="train a model on the corpus of HEADPOSE_CORPUS with the paper's protocol")
-    tr.add_argument("family", choices=("blstm", "prior_motion", "cvae"), help="which model (sections 4.1, 4.2, 4.3)")
+    tr.add_argument("family", choices=("blstm", "prior_motion", "cvae", "causal"),
+                    help="which model (sections 4.1, 4.2, 4.3; causal: our live model, notebook 09)")
     tr.add_argument("setup", help="speaker_A, speaker_B, listener_A, listener_B, speaker_AB or listener_AB")
     tr.add_argument("--corpus", type=from_cwd, help="corpus folder (default: HEADPOSE_CORPUS, else data/synthetic)")
     tr.add_argument("--n-steps", type=int, default=64, help="window length n, 29..129 (paper: 129)")
@@ -136,6 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--patience", type=int, default=5, help="epochs without improvement before the lr drops")
     tr.add_argument("--batch-size", type=int, default=32, help="windows per batch")
     tr.add_argument("--seed", type=int, default=0, help="seeds the initial weights and the shuffling")
+    tr.add_argument("--lookahead", type=int, help="causal family: frames of audio read past each head frame (default 6)")
     tr.set_defaults(func=_train)
 
     from headpose_lib.app.paper import add_paper_parser
@@ -146,6 +156,8 @@ def build_parser() -> argparse.ArgumentParser:
     mo.set_defaults(func=_models)
     from headpose_lib.app.render import add_render_parser
     add_render_parser(sub)
+    from headpose_lib.app.live import add_live_parser
+    add_live_parser(sub)
     return ap
 
 

@@ -10,6 +10,11 @@ there, is not trained again. The shipped checkpoints (`results/paper/models/<fam
 float16 weights and what prediction needs, no optimizer state, and every number is computed from them.
 Once all eleven are there, every model is scored again and the evaluation and REPORT.md are written, all by
 the current evaluation code (which the code fingerprint leaves out: changing it never retrains).
+
+After the paper's eleven come the ten causal models of notebook 09 (our addition, not the paper's): a
+unidirectional LSTM per role with a look-ahead of L = 0, 3, 6, 15 and 30 frames, on the single-actor setups
+whose offline BLSTMs they are compared with. Their code fingerprint adds the causal modules, so changing
+those retrains only them.
 """
 
 from __future__ import annotations
@@ -31,13 +36,15 @@ from headpose_lib.core.paths import REPO_ROOT, corpus_dir
 from headpose_lib.corpus.load import load_corpus
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits, fingerprint
 from headpose_lib.features.store import ensure_features
-from headpose_lib.models import cvae, prior_motion
+from headpose_lib.models import causal, cvae, prior_motion
 from headpose_lib.models.blstm import BLSTMConfig
+from headpose_lib.models.causal import CausalConfig
 from headpose_lib.models.cvae import CVAEConfig
 from headpose_lib.models.prior_motion import PriorMotionConfig
 from headpose_lib.models.registry import SETUPS
 from headpose_lib.models.windows import WindowConfig
 from headpose_lib.training import cache
+from headpose_lib.training.causal import ensure_causal
 from headpose_lib.training.checkpoint import load_checkpoint, write_checkpoint
 from headpose_lib.training.protocol import TrainConfig
 
@@ -48,6 +55,9 @@ MODELS = ([("blstm", s) for s in SETUPS] + [("prior_motion", s) for s in prior_m
           + [("cvae", s) for s in cvae.SETUPS])
 CODE = ("models/blstm.py", "models/prior_motion.py", "models/cvae.py", "models/windows.py", "training/protocol.py",
         "training/cache.py", "features/filterbank.py", "features/store.py", "corpus/prepare.py", "corpus/splits.py")
+# the causal models of notebook 09's look-ahead curve, after the paper's: family causal_L<L>, one per role
+LIVE = [(f"causal_L{L}", s) for s in causal.SETUPS for L in causal.LOOKAHEADS]
+LIVE_CODE = CODE + ("models/causal.py", "training/causal.py")
 
 
 @dataclass(frozen=True)
@@ -82,10 +92,10 @@ class PaperConfig:
         return {k: v for k, v in asdict(self).items() if k not in ("n_samples", "n_alternatives", "n_boot")}
 
 
-def code_fingerprint() -> str:
+def code_fingerprint(files: tuple[str, ...] = CODE) -> str:
     """A hash of the training code's syntax trees, docstrings and comments left out."""
     h = hashlib.sha256()
-    for rel in CODE:
+    for rel in files:
         tree = ast.parse((REPO_ROOT / "headpose_lib" / rel).read_text())
         for node in ast.walk(tree):
             body = getattr(node, "body", None)
@@ -113,9 +123,18 @@ def ensure_paper_corpus(corpus, seed: int = 0) -> Path:
     return root
 
 
+def lookahead_of(family: str) -> int | None:
+    """L of a causal_L<L> family, None for the paper's families."""
+    return int(family[len("causal_L"):]) if family.startswith("causal_L") else None
+
+
 def train_model(corpus, family: str, setup: str, cfg: PaperConfig, progress: bool = True):
     """One model of the run, trained (or resumed, or loaded) through the checkpoint cache."""
     tcfg = cfg.train_config()
+    if lookahead_of(family) is not None:  # as many units as the BLSTM's two directions together
+        w = WindowConfig(n_steps=cfg.n_steps, span_k=1, hop=cfg.train_hop)
+        m = CausalConfig(n_hidden=2 * cfg.n_hidden, n_layers=cfg.n_layers, lookahead=lookahead_of(family))
+        return ensure_causal(corpus, setup, w, m, tcfg, cfg.batch_size, progress=progress)
     if family == "blstm":
         w = WindowConfig(n_steps=cfg.n_steps, span_k=cfg.span_k, hop=cfg.train_hop)
         m = BLSTMConfig(n_hidden=cfg.n_hidden, n_layers=cfg.n_layers, span_k=cfg.span_k)
@@ -147,15 +166,22 @@ def model_path(out: Path, family: str, setup: str) -> Path:
     return out / "models" / f"{family}-{setup}.pt"
 
 
-def resolve_model(name: str, out: Path | None = None) -> Path:
-    """`paper:<setup>` (the BLSTM) or `paper:<family>/<setup>` as the path of a shipped checkpoint."""
+def resolve_model(name: str, out: Path | None = None, lookahead: int | None = None) -> Path:
+    """`paper:<setup>` (the BLSTM), `paper:<family>/<setup>` or `paper:causal/<setup>` (look-ahead 6 unless given)."""
     out = RESULTS if out is None else out
     spec = name.split(":", 1)[1]
     family, setup = spec.split("/", 1) if "/" in spec else ("blstm", spec)
+    if family == "causal":
+        family = f"causal_L{6 if lookahead is None else lookahead}"
+    elif lookahead is not None:
+        raise HeadposeError(None, f"--lookahead {lookahead}: {name} is a bidirectional model; use paper:causal/<setup>")
     path = model_path(out, family, setup)
-    if (family, setup) not in MODELS:
-        raise HeadposeError(None, f"no paper model {name!r}: choose from "
-                                  f"{sorted(f'paper:{f}/{s}' for f, s in MODELS)} (or paper:<setup> for the BLSTM)")
+    if (family, setup) not in MODELS + LIVE:
+        causal_names = sorted({f"paper:causal/{s}" for _, s in LIVE})
+        raise HeadposeError(None, f"no paper model {name!r}" + (f" with look-ahead {lookahead}" if lookahead is not None
+                                  else "") + f": choose from {sorted(f'paper:{f}/{s}' for f, s in MODELS)} (or "
+                                  f"paper:<setup> for the BLSTM), or {causal_names} with --lookahead "
+                                  f"{' '.join(map(str, causal.LOOKAHEADS))}")
     if not path.is_file():
         raise HeadposeError(path, f"the paper model {name} is not trained yet: run `make paper`")
     return path
@@ -184,23 +210,32 @@ def is_current(entry: dict | None, cfg: PaperConfig, corpus_fp: str, code_fp: st
         and entry.get("corpus_fingerprint") == corpus_fp and entry.get("code_fingerprint") == code_fp
 
 
+def fingerprint_of(family: str, fps: dict) -> str:
+    """The code fingerprint that a model of this family records: the paper's code, or it and the causal modules."""
+    return fps["live" if lookahead_of(family) is not None else "paper"]
+
+
 def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only: list[str] | None = None,
-        evaluate: bool = True, progress: bool = True, on_model=None) -> dict:
+        evaluate: bool = True, progress: bool = True, on_model=None, live: bool = True) -> dict:
     """Train every model not yet current, score each as it lands, then write the whole evaluation and report."""
     root = ensure_paper_corpus(corpus or REPO_ROOT / "data" / "paper", cfg.seed)
     prepared, store, split = ensure_prepared(root), ensure_features(root), ensure_splits(root)
-    corpus_fp, code_fp = fingerprint(load_corpus(root)), code_fingerprint()
+    corpus_fp, fps = fingerprint(load_corpus(root)), {"paper": code_fingerprint(), "live": code_fingerprint(LIVE_CODE)}
     res = load_results(out)
     res["corpus"] = {"path": str(root), "fingerprint": corpus_fp, "splits": split.counts()}
-    todo = [(f, s) for f, s in MODELS if only is None or f"{f}/{s}" in only or s in only]
+    todo = [(f, s) for f, s in MODELS + (LIVE if live else []) if only is None or f"{f}/{s}" in only or s in only]
+
+    def current(family, setup):
+        return is_current(res["models"].get(f"{family}/{setup}"), cfg, corpus_fp, fingerprint_of(family, fps),
+                          model_path(out, family, setup))
+
     t_run, done = time.perf_counter(), 0
     for family, setup in todo:
         key, path = f"{family}/{setup}", model_path(out, family, setup)
-        if is_current(res["models"].get(key), cfg, corpus_fp, code_fp, path):
+        if current(family, setup):
             print(f"{key}: current (trained in {res['models'][key]['wall_s'] / 60:.1f} min), not trained again")
             continue
-        left = len([m for m in todo if not is_current(res["models"].get(f"{m[0]}/{m[1]}"), cfg, corpus_fp, code_fp,
-                                                        model_path(out, *m))])
+        left = len([m for m in todo if not current(*m)])
         eta = (time.perf_counter() - t_run) / done * left if done else None
         print(f"== {key}: training ({left} models to go" + (f", about {eta / 60:.0f} min left)" if eta else ")"), flush=True)
         t0 = time.perf_counter()
@@ -210,8 +245,8 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
         h = ckpt["history"]
         res["models"][key] = {
             "family": family, "setup": setup, "role": SETUPS[setup][0], "settings": cfg.training_settings(),
-            "commit": commit(), "corpus_fingerprint": corpus_fp, "code_fingerprint": code_fp, "wall_s": round(wall, 1),
-            "train_seconds": round(sum(r["seconds"] for r in h), 1), "epochs": len(h),
+            "commit": commit(), "corpus_fingerprint": corpus_fp, "code_fingerprint": fingerprint_of(family, fps),
+            "wall_s": round(wall, 1), "train_seconds": round(sum(r["seconds"] for r in h), 1), "epochs": len(h),
             "best_epoch": int(np.argmin([r["val_loss"] for r in h])) + 1, "best_val_loss": float(ckpt["val_loss"]),
             "stopped": ckpt.get("training", {}).get("stopped"), "train_windows_per_epoch": None,
             "checkpoint": str(path.relative_to(out)), "checkpoint_bytes": path.stat().st_size,
@@ -225,11 +260,13 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
         if on_model is not None:
             on_model(key, res)
     if evaluate and all(model_path(out, f, s).is_file() for f, s in MODELS):
-        for family, setup in MODELS:  # every model scored again by the code that writes the evaluation beside it
+        present = MODELS + [m for m in LIVE if f"{m[0]}/{m[1]}" in res["models"] and model_path(out, *m).is_file()]
+        for family, setup in present:  # every model scored again by the code that writes the evaluation beside it
             res["models"][f"{family}/{setup}"]["test"] = paper_eval.score_model(root, prepared, store, split, family, setup,
                                                                                model_path(out, family, setup), cfg)
         res["evaluation"] = paper_eval.evaluate_all(root, prepared, store, split,
                                                     {m: model_path(out, *m) for m in MODELS}, cfg)
+        res["live"] = paper_eval.lookahead_curve(res, LIVE)
         res["evaluated_at_commit"] = commit()
         save_results(res, out)
         paper_report.write_report(res, out)
@@ -238,12 +275,13 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
 
 def add_paper_parser(subparsers) -> None:
     """Register `headpose paper`."""
-    p = subparsers.add_parser("paper", help="the paper's experiment at its scale: corpus, 11 models, results/paper/")
+    p = subparsers.add_parser("paper", help="the paper's experiment at its scale: corpus, 11 models (and 10 causal ones), results/paper/")
     p.add_argument("--corpus", type=Path, default=REPO_ROOT / "data" / "paper", help="paper corpus folder (made if missing)")
     p.add_argument("--out", type=Path, default=RESULTS, help="results folder")
     p.add_argument("--only", nargs="*", help="train only these models (family/setup or setup)")
     p.add_argument("--commit", action="store_true", help="git commit results/paper after each model lands")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--no-live", action="store_true", help="only the paper's eleven models, not notebook 09's causal ones")
     p.set_defaults(func=_paper)
 
 
@@ -258,7 +296,7 @@ def _paper(args) -> None:
     """headpose paper"""
     hook = (lambda key, res: _commit_results(args.out, f"results/paper: {key} at the paper's scale "
                                                        f"({res['models'][key]['wall_s'] / 60:.0f} min)")) if args.commit else None
-    res = run(args.corpus, args.out, only=args.only, progress=not args.quiet, on_model=hook)
+    res = run(args.corpus, args.out, only=args.only, progress=not args.quiet, on_model=hook, live=not args.no_live)
     if args.commit and "evaluation" in res:
         _commit_results(args.out, "results/paper: evaluation and REPORT.md")
     print(f"results in {args.out / 'results.json'}" + (f" and {args.out / 'REPORT.md'}" if "evaluation" in res else ""))

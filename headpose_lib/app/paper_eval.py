@@ -16,7 +16,7 @@ from headpose_lib.corpus import stats
 from headpose_lib.corpus.load import load_corpus
 from headpose_lib.evaluation.recombination import paper_hop
 from headpose_lib.evaluation import metrics, scoring
-from headpose_lib.models import cvae, prior_motion
+from headpose_lib.models import causal, cvae, prior_motion
 from headpose_lib.models.registry import SETUPS, setup_utterances
 from headpose_lib.models.windows import WindowConfig, predict_utterance, window_starts
 from headpose_lib.synthetic import truth
@@ -33,8 +33,10 @@ def groups_of(setup: str) -> list[str]:
 
 def windows_per_epoch(prepared, split, family: str, setup: str, cfg) -> int:
     """Training windows per epoch of a model (the paper's 7e4-3e5 range is the target)."""
-    w = WindowConfig(n_steps=cfg.n_steps, span_k=1 if family == "prior_motion" else cfg.span_k, hop=cfg.train_hop)
-    return int(sum(len(window_starts(u.n_frames, w)) for u in setup_utterances(split.of("train"), setup)
+    one = family == "prior_motion" or family.startswith("causal")
+    w = WindowConfig(n_steps=cfg.n_steps, span_k=1 if one else cfg.span_k, hop=cfg.train_hop)
+    extra = int(family[len("causal_L"):]) if family.startswith("causal_L") else 0  # a causal model reads L frames more
+    return int(sum(len(window_starts(u.n_frames + extra, w)) for u in setup_utterances(split.of("train"), setup)
                    if prepared.usable(u, SETUPS[setup][0])))
 
 
@@ -54,6 +56,8 @@ def predict(family: str, model, ckpt: dict, prepared, u, features: np.ndarray, n
     w = WindowConfig(**ckpt["extra"]["window"])
     if family == "blstm":
         return predict_utterance(model, features, w, paper_hop(w))[0][None]  # the paper's recombination
+    if family.startswith("causal"):
+        return causal.predict_utterance(model, features)[None]  # read once in order, as `headpose live` streams it
     if family == "prior_motion":
         s = prior_motion.start_motion(prepared, u, ckpt["extra"]["role"], model.config.n_prior, removed)
         return prior_motion.rollout(model, features, s, w.n_steps)[0][None]
@@ -182,3 +186,20 @@ def evaluate_all(root, prepared, store, split, paths: dict, cfg) -> dict:
             "summary": summary_with_intervals(root, prepared, store, split, paths, cfg),
             "settings": {"n_samples": cfg.n_samples, "n_alternatives": cfg.n_alternatives, "n_boot": cfg.n_boot}}
 
+
+
+def lookahead_curve(res: dict, live: list[tuple[str, str]]) -> dict:
+    """Notebook 09's curve from the scored models: each causal model's test MSE against the mean pose, the floor and
+    the offline BLSTM of the same setup, by setup and look-ahead L (frames)."""
+    out = {}
+    for family, setup in live:
+        e, b = res["models"].get(f"{family}/{setup}"), res["models"].get(f"blstm/{setup}")
+        if not e or "mse" not in e["test"]:
+            continue
+        t = e["test"]
+        row = {"mse": t["mse"], "mse_ci": t["mse_ci"], "over_mean_pose": t["over_mean_pose"],
+               "over_floor": t.get("over_floor"), "epochs": e["epochs"], "wall_s": e["wall_s"]}
+        if b and "mse" in b["test"]:
+            row["over_blstm"] = t["mse"] / b["test"]["mse"]
+        out.setdefault(setup, {})[str(int(family[len("causal_L"):]))] = row
+    return out

@@ -206,6 +206,25 @@ def summary_tables(summary: dict) -> list[str]:
     return lines
 
 
+def live_table(curve: dict) -> list[str]:
+    """Notebook 09's look-ahead curve (our addition): the causal models' test MSE by setup and look-ahead."""
+    if not curve:
+        return []
+    lines = ["", "## A live head: causal models by look-ahead (our addition, notebook 09)", "",
+             "A unidirectional LSTM reads the speech in order and predicts each frame once it has read L frames past "
+             "it; the offline BLSTM reads the whole utterance. Test MSE in normalised units, on the same test "
+             "utterances as the BLSTM of the same setup.", "",
+             "| setup | L (frames) | L (ms) | test MSE [95%] | / mean pose | / best achievable | / offline BLSTM | epochs |",
+             "|---|---|---|---|---|---|---|---|"]
+    for setup, by_l in curve.items():
+        for L, r in sorted(by_l.items(), key=lambda kv: int(kv[0])):
+            fl = f"{r['over_floor']:.2f}" if r.get("over_floor") is not None else "-"
+            ob = f"{r['over_blstm']:.2f}" if r.get("over_blstm") is not None else "-"
+            lines.append(f"| {setup} | {L} | {int(L) * 1001 / 60:.0f} | {r['mse']:.3f} [{r['mse_ci'][0]:.3f}, "
+                         f"{r['mse_ci'][1]:.3f}] | {r['over_mean_pose']:.2f} | {fl} | {ob} | {r['epochs']} |")
+    return lines
+
+
 def write_report(res: dict, out: Path) -> Path:
     """REPORT.md and the figures beside it."""
     paper = load_paper_tables()
@@ -244,6 +263,7 @@ def write_report(res: dict, out: Path) -> Path:
     lines += summary_tables(res.get("evaluation", {}).get("summary", {}))
     lines += ["## The paper's claims at this scale", "", "| claim | at the paper's scale | numbers |", "|---|---|---|"]
     lines += [f"| {c} | {v} | {n} |" for c, v, n in claims(res)]
+    lines += live_table(res.get("live", {}))
     lines += [""] + [f"![{p.stem}]({p.name})" for p in figs] + [""]
     write_text(out / "REPORT.md", "\n".join(lines))
     return out / "REPORT.md"

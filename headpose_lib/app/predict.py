@@ -8,7 +8,8 @@ one row of 40 log filterbank values per motion frame at 59.94 fps, normalised as
 - BLSTM: sliding windows, the mean of the k predictions of each frame (section 4.1, Figure 5);
 - prior-motion BLSTM: the recursive rollout (section 4.2), seeded with the last 45 frames of `prior`
   (earlier motion in degrees) or, without it, with a head at rest (0 degrees);
-- CVAE: `n_samples` draws of z from the unit Gaussian, reproducible from `seed` (section 4.3).
+- CVAE: `n_samples` draws of z from the unit Gaussian, reproducible from `seed` (section 4.3);
+- causal LSTM (our addition, notebook 09): the utterance read once in order, as `headpose live` streams it.
 
 The result is in degrees, (S, T, 3) with S = 1 for the deterministic models.
 """
@@ -68,13 +69,15 @@ def predict_features(model, ckpt: dict, features: np.ndarray, n_samples: int = 1
                      prior_deg: np.ndarray | None = None, path=None, bar=None) -> np.ndarray:
     """Rotation in degrees (S, T, 3) for normalised features (T, 40); prior_deg (P', 3) seeds the prior-motion model."""
     from headpose_lib.evaluation.recombination import paper_hop
-    from headpose_lib.models import cvae, prior_motion, windows
+    from headpose_lib.models import causal, cvae, prior_motion, windows
     extra, kind = check_request(ckpt, n_samples, prior_deg is not None, path), family(ckpt)
     wcfg = WindowConfig(**extra["window"])
     mean, std = np.asarray(extra["motion_norm"]["mean_deg"]), np.asarray(extra["motion_norm"]["std_deg"])  # (3,)
     torch.manual_seed(seed)
     if kind == "blstm":
         out = windows.predict_utterance(model, features, wcfg, paper_hop(wcfg), bar=bar)[0][None]  # (1, T, 3), the paper's way
+    elif kind == "causal":
+        out = causal.predict_utterance(model, features)[None]  # (1, T, 3), as the stream gives it
     elif kind == "prior_motion":
         P = model.config.n_prior
         if prior_deg is None:
@@ -91,7 +94,7 @@ def predict_features(model, ckpt: dict, features: np.ndarray, n_samples: int = 1
 
 
 def predict_file(speech, checkpoint, role: str, out, n_samples: int = 1, seed: int = 0, channel: int | str = "mean",
-                 prior=None, progress: bool = True) -> tuple[list[Path], np.ndarray]:
+                 prior=None, progress: bool = True, lookahead: int | None = None) -> tuple[list[Path], np.ndarray]:
     """Read speech, predict the role's head with a checkpoint and write it to out (.csv, .npz or .bvh)."""
     from headpose_lib.app.export import SUFFIXES, read_motion, write_motion
     from headpose_lib.core.progress import progress as progress_bar
@@ -103,6 +106,9 @@ def predict_file(speech, checkpoint, role: str, out, n_samples: int = 1, seed: i
         raise HeadposeError(out, f"folder {out.parent} does not exist")
     model, ckpt = load_model(checkpoint)
     extra = check_request(ckpt, n_samples, prior is not None, checkpoint)
+    if lookahead is not None:  # only a causal model has a look-ahead to choose
+        from headpose_lib.app.live import check_causal
+        check_causal(ckpt, None, lookahead, checkpoint)
     if extra["role"] != role:
         raise HeadposeError(checkpoint, f"predicts the {extra['role']}'s head, not the {role}'s: "
                                         f"use --role {extra['role']} or a {role} checkpoint")

@@ -1,4 +1,4 @@
-"""What can be trained: the three model families of section 4 and the paper's training setups (section 5).
+"""What can be trained: the three model families of section 4, our causal one, and the paper's training setups (section 5).
 
 The training cache (`training/cache.py`) and prediction (`app/predict.py`) look families up here, so the
 model modules never import the code that trains them.
@@ -7,6 +7,7 @@ model modules never import the code that trains them.
 from __future__ import annotations
 
 from headpose_lib.models.blstm import BLSTM, BLSTMConfig
+from headpose_lib.models.causal import CausalConfig, CausalLSTM
 from headpose_lib.models.cvae import CVAE, CVAEConfig
 from headpose_lib.models.prior_motion import PriorMotionBLSTM, PriorMotionConfig
 
@@ -15,6 +16,7 @@ FAMILIES = {
     "blstm": (BLSTM, BLSTMConfig),
     "prior_motion": (PriorMotionBLSTM, PriorMotionConfig),
     "cvae": (CVAE, CVAEConfig),
+    "causal": (CausalLSTM, CausalConfig),  # our addition for live use (notebook 09)
 }
 
 # Training setups of the paper (section 5 and Table 2): whose head, predicted from which speech.

@@ -21,7 +21,7 @@ TOY = paper.PaperConfig(n_steps=32, span_k=3, train_hop=16, n_hidden=8, n_motion
 
 @pytest.fixture(scope="module")
 def toy_run(tmp_path_factory):
-    """A whole run on a small corpus: 11 toy models, their scores, the evaluation and the report."""
+    """A whole run on a small corpus: 11 toy models and 10 causal ones, their scores, the evaluation and the report."""
     root = tmp_path_factory.mktemp("paper")
     corpus = generate(root / "corpus", Profile("toy", n_sessions=8, utterances_per_session=10), seed=5)
     out = root / "results"
@@ -31,10 +31,13 @@ def toy_run(tmp_path_factory):
 
 def test_every_model_is_trained_scored_and_shipped(toy_run):
     corpus, out, res = toy_run
-    assert sorted(res["models"]) == sorted(f"{f}/{s}" for f, s in paper.MODELS) and len(paper.MODELS) == 11
+    assert sorted(res["models"]) == sorted(f"{f}/{s}" for f, s in paper.MODELS + paper.LIVE)
+    assert len(paper.MODELS) == 11 and len(paper.LIVE) == 10
     for key, e in res["models"].items():
         assert e["settings"] == TOY.training_settings() and e["wall_s"] > 0 and e["epochs"] == 1
         assert e["corpus_fingerprint"] == res["corpus"]["fingerprint"] and len(e["code_fingerprint"]) == 16
+        causal = key.startswith("causal_L")  # the causal models' fingerprint adds their own modules
+        assert e["code_fingerprint"] == paper.code_fingerprint(paper.LIVE_CODE if causal else paper.CODE)
         shipped = load_checkpoint(out / e["checkpoint"])
         assert shipped["optimizer"] is None and "rng" not in shipped
         assert {v.dtype for v in shipped["state_dict"].values() if v.is_floating_point()} == {torch.float16}
@@ -66,6 +69,14 @@ def test_the_evaluation_and_report_are_written(toy_run):
     assert "conditional mean" in ev["summary"]["speaker"] and "mismatch / MSE" in ev["summary"]["speaker"]["BLSTM"]
     assert "## Notebook 08's summary, speakers" in report and "| mean pose |" in report
     assert (out / "mse_over_floor.png").is_file()
+    curve = res["live"]
+    assert set(curve) <= {"speaker_A", "listener_A"} and curve, "the toy corpus tests some causal setup"
+    for setup, by_l in curve.items():
+        assert set(by_l) == {"0", "3", "6", "15", "30"}
+        for L, r in by_l.items():
+            t, b = res["models"][f"causal_L{L}/{setup}"]["test"], res["models"][f"blstm/{setup}"]["test"]
+            assert r["over_blstm"] == pytest.approx(t["mse"] / b["mse"]) and r["mse"] == t["mse"]
+    assert "## A live head: causal models by look-ahead" in report
 
 
 def test_a_current_model_is_not_trained_again(toy_run, tmp_path):
@@ -90,6 +101,12 @@ def test_short_model_names(toy_run, tmp_path):
         paper.resolve_model("paper:cvae/speaker_A", out)
     with pytest.raises(HeadposeError, match="not trained yet"):
         paper.resolve_model("paper:speaker_A", tmp_path)
+    assert paper.resolve_model("paper:causal/listener_A", out) == out / "models" / "causal_L6-listener_A.pt"
+    assert paper.resolve_model("paper:causal/listener_A", out, lookahead=0) == out / "models" / "causal_L0-listener_A.pt"
+    with pytest.raises(HeadposeError, match="with look-ahead 4"):
+        paper.resolve_model("paper:causal/listener_A", out, lookahead=4)
+    with pytest.raises(HeadposeError, match="bidirectional"):
+        paper.resolve_model("paper:speaker_A", out, lookahead=6)
 
 
 def test_predict_takes_a_short_name(toy_run, tmp_path, monkeypatch):
@@ -107,7 +124,7 @@ COMMITTED = paper.RESULTS / "results.json"
 @pytest.mark.skipif(not COMMITTED.is_file(), reason="no committed paper-scale results yet")
 def test_committed_results_match_the_format_and_their_models_predict():
     res = paper.load_results()
-    assert set(res["models"]) <= {f"{f}/{s}" for f, s in paper.MODELS}
+    assert set(res["models"]) <= {f"{f}/{s}" for f, s in paper.MODELS + paper.LIVE}
     for key, e in res["models"].items():
         assert {"settings", "commit", "corpus_fingerprint", "code_fingerprint", "wall_s", "test"} <= set(e)
         path = paper.RESULTS / e["checkpoint"]
