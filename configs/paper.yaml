@@ -26,3 +26,5 @@ N_LATENT: 3
 N_ENCODER_HIDDEN: 128
 BETA: 1.0
 N_SAMPLES: 16
+# 09 live head: the causal models' stride (shares N_STEPS, N_HIDDEN, MAX_EPOCHS, PATIENCE, TRAIN_HOP)
+CAUSAL_HOP: 8

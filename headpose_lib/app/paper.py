@@ -56,7 +56,8 @@ MODELS = ([("blstm", s) for s in SETUPS] + [("prior_motion", s) for s in prior_m
 CODE = ("models/blstm.py", "models/prior_motion.py", "models/cvae.py", "models/windows.py", "training/protocol.py",
         "training/cache.py", "features/filterbank.py", "features/store.py", "corpus/prepare.py", "corpus/splits.py")
 # the causal models of notebook 09's look-ahead curve, after the paper's: family causal_L<L>, one per role
-LIVE = [(f"causal_L{L}", s) for s in causal.SETUPS for L in causal.LOOKAHEADS]
+# (L = 6, the issue's operating point, first; then the ends of the curve, then the rest)
+LIVE = [(f"causal_L{L}", s) for L in (6, 0, 30, 3, 15) for s in causal.SETUPS[::-1]]
 LIVE_CODE = CODE + ("models/causal.py", "training/causal.py")
 
 

@@ -1,0 +1,105 @@
+"""The look-ahead curve of notebook 09: what a causal model loses against the offline BLSTM and the best achievable.
+
+For each setup and look-ahead L, a causal LSTM (`models/causal.py`) is trained with the protocol and scored on
+the held-out test utterances beside the offline BLSTM of the same setup (the paper's recombination), the
+mean pose of the training tracks and, on a synthetic corpus, the best achievable error (the generator's
+conditional mean, `truth.best_mse`). All MSEs are in normalised units, averaged over the three axes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
+from headpose_lib.corpus.load import load_corpus
+from headpose_lib.evaluation import metrics, recombination
+from headpose_lib.features.store import ensure_features
+from headpose_lib.models import causal
+from headpose_lib.models.blstm import BLSTMConfig
+from headpose_lib.models.causal import CausalConfig
+from headpose_lib.models.registry import SETUPS, setup_utterances
+from headpose_lib.models.windows import WindowConfig
+from headpose_lib.synthetic import truth
+from headpose_lib.training import cache
+from headpose_lib.training.causal import ensure_causal
+from headpose_lib.training.protocol import TrainConfig
+
+
+@dataclass(frozen=True)
+class CurveSizes:
+    """Model sizes and protocol of the curve; the BLSTM's are notebook 05's, so its cached models are reused."""
+
+    n_steps: int = 64
+    span_k: int = 9               # the BLSTM's span
+    train_hop: int = 8
+    causal_hop: int = 16          # the causal models' stride: half the windows, as good at CI size (notebook 09)
+    n_hidden: int = 32            # BLSTM units per direction; the causal LSTM gets twice as many in its one direction
+    n_layers: int = 2
+    batch_size: int = 32
+    max_epochs: int | None = 8
+    patience: int = 2
+    seed: int = 0
+    n_alternatives: int = 16      # generator alternatives per test utterance for the floor
+
+
+def ensure_curve_models(corpus, setups, lookaheads, sz: CurveSizes, progress: bool = True) -> dict:
+    """For each setup: the offline BLSTM and its window, and the causal model and checkpoint of each look-ahead."""
+    tcfg = TrainConfig(patience=sz.patience, max_epochs=sz.max_epochs, seed=sz.seed)
+    w = WindowConfig(n_steps=sz.n_steps, span_k=sz.span_k, hop=sz.train_hop)
+    w1 = WindowConfig(n_steps=sz.n_steps, span_k=1, hop=sz.causal_hop)
+    bm = BLSTMConfig(n_hidden=sz.n_hidden, n_layers=sz.n_layers, span_k=sz.span_k)
+    out = {}
+    for setup in setups:
+        out[setup] = {"blstm": cache.ensure_blstm(corpus, setup, w, bm, tcfg, sz.batch_size, progress)[0], "window": w,
+                      "causal": {}, "ckpts": {}}
+        for L in lookaheads:
+            m = CausalConfig(n_hidden=2 * sz.n_hidden, n_layers=sz.n_layers, lookahead=L)
+            out[setup]["causal"][L], out[setup]["ckpts"][L] = ensure_causal(corpus, setup, w1, m, tcfg, sz.batch_size,
+                                                                            progress=progress)
+    return out
+
+
+def curve(corpus, models: dict, lookaheads, sz: CurveSizes, n_boot: int = 1000) -> dict:
+    """Per setup: the test MSE of the mean pose, the BLSTM, the floor and each look-ahead, with bootstrap intervals."""
+    prepared, store, split = ensure_prepared(corpus), ensure_features(corpus), ensure_splits(corpus)
+    c = load_corpus(corpus)
+    out = {}
+    for setup, ms in models.items():
+        role = SETUPS[setup][0]
+        test = [u for u in setup_utterances(split.of("test"), setup) if prepared.usable(u, role)]
+        train = [u for u in setup_utterances(split.of("train"), setup) if prepared.usable(u, role)]
+        mean = np.concatenate([prepared.track(u, role) for u in train]).mean(0)  # (3,) the best constant
+        true = [prepared.track(u, role) for u in test]
+        feats = [store.utterance(u) for u in test]
+        sq = {"mean pose": [((mean - t) ** 2).sum() for t in true],
+              "BLSTM": [((recombination.paper_predict(ms["blstm"], f, ms["window"])[0] - t) ** 2).sum()
+                        for f, t in zip(feats, true)]}
+        for L in lookaheads:
+            sq[L] = [((causal.predict_utterance(ms["causal"][L], f) - t) ** 2).sum() for f, t in zip(feats, true)]
+        n = np.asarray([t.size for t in true], float)  # values per utterance (frames x 3 axes)
+        row = {k: {"mse": float(np.sum(v) / n.sum())} for k, v in sq.items()}
+        if c.synthetic:
+            row["floor"] = {"mse": float(truth.best_mse(c, prepared, test, role, sz.n_alternatives).mean())}
+        for L in lookaheads:
+            m = np.asarray(sq[L])
+            row[L]["over_blstm_ci"] = metrics.bootstrap_ratio(m, np.asarray(sq["BLSTM"]), n_boot, sz.seed)
+            row[L]["over_mean_pose_ci"] = metrics.bootstrap_ratio(m, np.asarray(sq["mean pose"]), n_boot, sz.seed)
+        out[setup] = {"rows": row, "n_test": len(test)}
+    return out
+
+
+def format_curve(res: dict, lookaheads) -> str:
+    """The curve as a text table: MSE and its ratios to the mean pose, the BLSTM and the floor."""
+    lines = [f"{'setup':<11} {'model':<14} {'MSE':>6} {'/ mean pose':>12} {'/ BLSTM':>8} {'/ floor':>8}"]
+    for setup, r in res.items():
+        rows = r["rows"]
+        mp, bl, fl = rows["mean pose"]["mse"], rows["BLSTM"]["mse"], rows.get("floor", {}).get("mse")
+        names = ["mean pose", "BLSTM"] + list(lookaheads) + (["floor"] if fl else [])
+        for k in names:
+            m = rows[k]["mse"]
+            label = f"causal L={k}" if isinstance(k, int) else k
+            lines.append(f"{setup:<11} {label:<14} {m:6.3f} {m / mp:12.2f} {m / bl:8.2f} "
+                         + (f"{m / fl:8.2f}" if fl else f"{'-':>8}"))
+    return "\n".join(lines)
