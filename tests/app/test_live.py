@@ -135,3 +135,18 @@ def test_bad_streams_get_one_line_and_silence_keeps_going(ckpts, monkeypatch, ca
     assert rc == 0 and len(out.splitlines()) == 1 + 3596 and "latency" in err
     rc, _, err = live_stdin(monkeypatch, capsys, b"", *m)
     assert rc == 2 and "shorter than one analysis window" in err
+
+
+def test_predict_gives_the_causal_model_offline_and_checks_the_lookahead(ckpts, speech, tmp_path, capsys):
+    import csv
+    out = tmp_path / "head.csv"
+    base = ["predict", str(speech), "--model", str(ckpts[6]), "--role", "listener", "--out", str(out), "--quiet"]
+    assert main(base + ["--lookahead", "6"]) == 0
+    rows = np.array([[float(r[a]) for a in "xyz"] for r in csv.DictReader(out.open())])
+    capsys.readouterr()  # predict's own report
+    assert main(["live", str(speech), "--model", str(ckpts[6]), "--role", "listener", "--fast"]) == 0
+    streamed = np.array([list(map(float, line.split(",")[1:])) for line in capsys.readouterr().out.splitlines()[1:]])
+    assert rows.shape == streamed.shape and np.abs(rows - streamed).max() < 2e-3  # the CSVs' rounding
+    assert main(base + ["--lookahead", "3"]) == 2 and "looks 6 frames ahead, not 3" in capsys.readouterr().err
+    assert main(base[:3] + [str(ckpts["blstm"])] + base[4:] + ["--lookahead", "6"]) == 2
+    assert "has no look-ahead" in capsys.readouterr().err
