@@ -62,7 +62,7 @@ def claims(res: dict) -> list[tuple[str, str, str]]:
     def verdict(ok):
         return "holds" if ok else "does not hold"
 
-    m = {k: e for k, e in m.items() if "mse" in e["test"]}  # models with test utterances
+    m = {k: e for k, e in m.items() if "mse" in e["test"] and e["family"] in TABLES}  # the paper's, with test utterances
     speakers = [k for k, e in m.items() if e["role"] == "speaker"]
     if speakers:
         worst = max(speakers, key=lambda k: m[k]["test"]["over_mean_pose_ci"][1])
@@ -156,7 +156,7 @@ def figure_mse(res: dict, path: Path) -> Path | None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    rows = [(k, e["test"]) for k, e in res["models"].items() if "over_floor" in e["test"]]
+    rows = [(k, e["test"]) for k, e in res["models"].items() if "over_floor" in e["test"] and e["family"] in TABLES]
     if not rows:
         return None
     fig, ax = plt.subplots(figsize=(10, 3.8), constrained_layout=True)
@@ -185,7 +185,9 @@ batch of 32). A single-actor epoch at hop 8 is about 46k windows of 129 frames, 
 units, 74 s at 64 and 32 s at 32, and the combined setups and the CVAE cost twice that and more. So: 32 units
 per direction, a hop of 12 frames (about 31k windows a single-actor epoch and 62k a combined one, just under
 the paper's 7e4-3e5), batches of 128 under bfloat16 autocast (`bench/bench_autocast.py`: the same validation loss
-as float32 within the seeds' spread). The wall time of every model is in the table."""
+as float32 within the seeds' spread). The wall time of every model is in the table. The causal models of notebook 09
+(our addition) use the same window, hop, batch and protocol, with 64 units in their one direction: as many as
+the BLSTM's two directions together."""
 
 
 SUMMARY_METRICS = ("MSE / floor", "mismatch / MSE", "FD d1 / true", "speed deg/s", "stats |log|", "spread / true", "coupling")
