@@ -150,3 +150,13 @@ def test_predict_gives_the_causal_model_offline_and_checks_the_lookahead(ckpts, 
     assert main(base + ["--lookahead", "3"]) == 2 and "looks 6 frames ahead, not 3" in capsys.readouterr().err
     assert main(base[:3] + [str(ckpts["blstm"])] + base[4:] + ["--lookahead", "6"]) == 2
     assert "has no look-ahead" in capsys.readouterr().err
+
+
+def test_a_file_is_read_at_real_time_pace_unless_fast(ckpts, tmp_path, capsys):
+    import time
+    path = tmp_path / "half.wav"
+    sf.write(path, 0.1 * np.sin(np.arange(8000) / 5.0), 16000, subtype="PCM_16")  # 0.5 s
+    t0 = time.perf_counter()
+    assert main(["live", str(path), "--model", str(ckpts[0]), "--role", "listener", "--chunk-ms", "50"]) == 0
+    assert time.perf_counter() - t0 >= 0.45  # the last chunk arrives when its last sample would have been spoken
+    assert "real time" not in capsys.readouterr().err  # a paced run has no speed to report
