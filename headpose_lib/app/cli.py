@@ -39,25 +39,16 @@ def _prepare(args) -> None:
 
 def _predict(args) -> None:
     """headpose predict"""
-    from headpose_lib.app.predict import predict_file
+    from headpose_lib.app.predict import parse_channel, predict_file
     t0 = time.perf_counter()
     model = args.model
     if model.startswith("paper:"):  # a shipped model of results/paper/ by its short name
         from headpose_lib.app.paper import resolve_model
         model = resolve_model(model, lookahead=args.lookahead)
     written, rot = predict_file(args.speech, from_cwd(model), args.role, args.out, args.samples, args.seed,
-                                _channel(args.channel), args.prior, progress=not args.quiet, lookahead=args.lookahead)
+                                parse_channel(args.channel), args.prior, progress=not args.quiet, lookahead=args.lookahead)
     print(f"wrote {rot.shape[1]} frames ({rot.shape[1] / FPS:.1f} s at 59.94 fps) of the {args.role}'s "
           f"head, {rot.shape[0]} sample(s), to {', '.join(map(str, written))} in {time.perf_counter() - t0:.2f} s")
-
-
-def _channel(text: str):
-    """--channel: 'mean' or a 0-based channel number."""
-    if text == "mean":
-        return text
-    if not text.isdigit():
-        raise HeadposeError(None, f"--channel must be 'mean' or a channel number (0 is the first), got {text!r}")
-    return int(text)
 
 
 def _train(args) -> None:

@@ -16,36 +16,18 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
+from headpose_lib.app.predict import check_causal
 from headpose_lib.core.conventions import FRAME_TIME, SAMPLE_RATE
 from headpose_lib.core.errors import HeadposeError
 from headpose_lib.features.filterbank import HALF_WINDOW
 from headpose_lib.features.streaming import StreamingFilterbank
 from headpose_lib.models.causal import CausalLSTM
-from headpose_lib.models.registry import family_of
 
 FORMATS = {"s16le": np.dtype("<i2"), "f32le": np.dtype("<f4")}  # raw PCM on standard input
-
-
-def check_causal(ckpt: dict, role: str | None = None, lookahead: int | None = None, path=None) -> dict:
-    """The checkpoint's extra, refusing a bidirectional model, another role or another look-ahead."""
-    kind = family_of(ckpt["model_class"])
-    if kind != "causal":
-        raise HeadposeError(path, f"a {kind} model reads the whole utterance before its first frame and has no "
-                                  f"look-ahead: use a causal one (headpose train causal, or paper:causal/<setup>)")
-    extra = ckpt.get("extra") or {}
-    if role is not None and extra.get("role") != role:
-        raise HeadposeError(path, f"predicts the {extra.get('role')}'s head, not the {role}'s: "
-                                  f"use --role {extra.get('role')} or a {role} checkpoint")
-    have = ckpt["model_config"]["lookahead"]
-    if lookahead is not None and lookahead != have:
-        raise HeadposeError(path, f"looks {have} frames ahead, not {lookahead}: use --lookahead {have} or "
-                                  f"a model trained with look-ahead {lookahead}")
-    return extra
 
 
 class LiveHead:
@@ -181,7 +163,7 @@ def add_live_parser(subparsers) -> None:
 
 def _live(args) -> None:
     """headpose live"""
-    from headpose_lib.app.cli import _channel
+    from headpose_lib.app.predict import parse_channel
     from headpose_lib.core.paths import from_cwd
     from headpose_lib.corpus.audio import load_audio
     from headpose_lib.training.cache import load_model
@@ -202,7 +184,7 @@ def _live(args) -> None:
         source, chunks = "<stdin>", chunks_of_stdin(sys.stdin.buffer, FORMATS[args.format], chunk)
     else:
         source = from_cwd(args.speech)
-        chunks = chunks_of_file(load_audio(source, _channel(args.channel)), chunk, realtime=not args.fast)
+        chunks = chunks_of_file(load_audio(source, parse_channel(args.channel)), chunk, realtime=not args.fast)
     head = LiveHead(model, ckpt, source)
     try:
         stats = run(head, chunks, sys.stdout)

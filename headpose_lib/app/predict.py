@@ -26,6 +26,13 @@ from headpose_lib.models.registry import family_of
 from headpose_lib.models.windows import WindowConfig
 
 
+def parse_channel(text: str) -> int | str:
+    """--channel of predict, live and render: 'mean' or a 0-based channel number."""
+    if text != "mean" and not text.isdigit():
+        raise HeadposeError(None, f"--channel must be 'mean' or a channel number (0 is the first), got {text!r}")
+    return text if text == "mean" else int(text)
+
+
 def family(ckpt: dict) -> str:
     """blstm, prior_motion or cvae, from the checkpoint's model class."""
     return family_of(ckpt["model_class"])
@@ -49,6 +56,23 @@ def check_request(ckpt: dict, n_samples: int, with_prior: bool, path=None) -> di
         raise HeadposeError(path, f"--samples {n_samples}: a {kind} model is deterministic, only a CVAE gives samples")
     if with_prior and kind != "prior_motion":
         raise HeadposeError(path, f"--prior: a {kind} model takes no prior motion, only the prior-motion model does")
+    return extra
+
+
+def check_causal(ckpt: dict, role: str | None = None, lookahead: int | None = None, path=None) -> dict:
+    """The checkpoint's extra, refusing a bidirectional model, another role or another look-ahead."""
+    kind = family_of(ckpt["model_class"])
+    if kind != "causal":
+        raise HeadposeError(path, f"a {kind} model reads the whole utterance before its first frame and has no "
+                                  f"look-ahead: use a causal one (headpose train causal, or paper:causal/<setup>)")
+    extra = ckpt.get("extra") or {}
+    if role is not None and extra.get("role") != role:
+        raise HeadposeError(path, f"predicts the {extra.get('role')}'s head, not the {role}'s: "
+                                  f"use --role {extra.get('role')} or a {role} checkpoint")
+    have = ckpt["model_config"]["lookahead"]
+    if lookahead is not None and lookahead != have:
+        raise HeadposeError(path, f"looks {have} frames ahead, not {lookahead}: use --lookahead {have} or "
+                                  f"a model trained with look-ahead {lookahead}")
     return extra
 
 
@@ -107,7 +131,6 @@ def predict_file(speech, checkpoint, role: str, out, n_samples: int = 1, seed: i
     model, ckpt = load_model(checkpoint)
     extra = check_request(ckpt, n_samples, prior is not None, checkpoint)
     if lookahead is not None:  # only a causal model has a look-ahead to choose
-        from headpose_lib.app.live import check_causal
         check_causal(ckpt, None, lookahead, checkpoint)
     if extra["role"] != role:
         raise HeadposeError(checkpoint, f"predicts the {extra['role']}'s head, not the {role}'s: "

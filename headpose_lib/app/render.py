@@ -27,13 +27,6 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
-def _channel(text: str):
-    """--channel: 'mean' or a 0-based channel number."""
-    if text != "mean" and not text.isdigit():
-        raise HeadposeError(None, f"--channel must be 'mean' or a channel number (0 is the first), got {text!r}")
-    return text if text == "mean" else int(text)
-
-
 def _motion(path: Path | None, sample: int | None) -> np.ndarray | None:
     """A motion file's track (T, 3) degrees, or None."""
     from headpose_lib.app.export import read_motion
@@ -74,6 +67,7 @@ def utterance_partners(corpus, utt_id: str, speaker: np.ndarray | None = None, l
 
 def _run_render(args) -> None:
     """headpose render"""
+    from headpose_lib.app.predict import parse_channel
     from headpose_lib.corpus.audio import load_audio
     from headpose_lib.evaluation import animation
     from headpose_lib.evaluation.scene import Partner
@@ -88,7 +82,7 @@ def _run_render(args) -> None:
     else:
         if speaker is None and listener is None:
             raise HeadposeError(args.audio, "--audio needs --speaker-motion, --listener-motion or both")
-        audio = load_audio(args.audio, _channel(args.channel), SAMPLE_RATE)
+        audio = load_audio(args.audio, parse_channel(args.channel), SAMPLE_RATE)
         partners = []
         if speaker is not None:
             partners.append(Partner(speaker, f"speaker, {args.speaker_motion.stem}", args.speaker_actor or "A", True))

@@ -10,7 +10,7 @@ import torch
 
 from headpose_lib.app import live
 from headpose_lib.app.cli import main
-from headpose_lib.app.predict import speech_features
+from headpose_lib.app.predict import check_causal, speech_features
 from headpose_lib.corpus.audio import load_audio
 from headpose_lib.models import blstm, causal
 from headpose_lib.training.cache import load_model
@@ -79,11 +79,11 @@ def test_a_frame_leaves_with_the_chunk_that_completes_its_look_ahead(ckpts, spee
 def test_bidirectional_other_role_and_other_lookahead_are_refused(ckpts):
     from headpose_lib.core.errors import HeadposeError
     with pytest.raises(HeadposeError, match="reads the whole utterance"):
-        live.check_causal(load_model(ckpts["blstm"])[1])
+        check_causal(load_model(ckpts["blstm"])[1])
     with pytest.raises(HeadposeError, match="not the speaker's"):
-        live.check_causal(load_model(ckpts[6])[1], "speaker")
+        check_causal(load_model(ckpts[6])[1], "speaker")
     with pytest.raises(HeadposeError, match="looks 6 frames ahead, not 3"):
-        live.check_causal(load_model(ckpts[6])[1], "listener", 3)
+        check_causal(load_model(ckpts[6])[1], "listener", 3)
 
 
 def test_cli_writes_a_csv_line_per_frame_and_reports_its_latency(ckpts, speech, capsys):
