@@ -1,6 +1,5 @@
 """The causal family in the checkpoint cache and `headpose train causal`."""
 
-
 from headpose_lib.app.cli import main
 from headpose_lib.models.causal import CausalConfig
 from headpose_lib.models.windows import WindowConfig
