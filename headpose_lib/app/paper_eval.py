@@ -73,7 +73,7 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
     removed = prior_motion.removed_frames(prepared)
     train = split.of("train")
     out = {"groups": {}}
-    sq = {"model": [], "mean pose": [], "floor": []}
+    sq = {"model": [], "mean pose": [], "floor": [], "mean of samples": []}
     frames = []
     for g in groups_of(setup):
         test = [u for u in setup_utterances(split.of("test"), g) if prepared.usable(u, role)]
@@ -90,6 +90,8 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
         first = len(frames)
         for p, t, i in zip(preds, true, range(len(test))):
             sq["model"].append(((p[0] - t) ** 2).sum())
+            if len(p) > 1:  # a CVAE's samples: their mean is its prediction under MSE
+                sq["mean of samples"].append(((p.mean(0) - t) ** 2).sum())
             sq["mean pose"].append(((mean - t) ** 2).sum())
             if alts is not None:
                 sq["floor"].append(((alts[i].mean(0) - t) ** 2).sum() * k / (k + 1))
@@ -120,6 +122,15 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
         out["floor_mse"] = float(f.sum() / n.sum())
         out["over_floor"] = float(m.sum() / f.sum())
         out["over_floor_ci"] = metrics.bootstrap_ratio(m, f, cfg.n_boot)
+    if sq["mean of samples"]:  # the same figures for the mean of the samples
+        ms = np.asarray(sq["mean of samples"])
+        out["mean_of_samples"] = {"n_samples": cfg.n_samples, "mse": float(ms.sum() / n.sum()),
+                                  "mse_ci": metrics.bootstrap_ratio(ms, n, cfg.n_boot),
+                                  "over_mean_pose": float(ms.sum() / mp.sum()),
+                                  "over_mean_pose_ci": metrics.bootstrap_ratio(ms, mp, cfg.n_boot)}
+        if sq["floor"]:
+            out["mean_of_samples"].update(over_floor=float(ms.sum() / f.sum()),
+                                          over_floor_ci=metrics.bootstrap_ratio(ms, f, cfg.n_boot))
     return out
 
 

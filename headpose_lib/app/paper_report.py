@@ -63,20 +63,26 @@ def claims(res: dict) -> list[tuple[str, str, str]]:
         return "holds" if ok else "does not hold"
 
     m = {k: e for k, e in m.items() if "mse" in e["test"] and e["family"] in TABLES}  # the paper's, with test utterances
+    point = {k: e["test"].get("mean_of_samples", e["test"]) for k, e in m.items()}  # a CVAE predicts by its samples' mean
+
+    def beats(keys):
+        """Whether every model's interval of MSE / mean pose lies below 1, and those figures."""
+        ok = all(point[k]["over_mean_pose_ci"][1] < 1 for k in keys)
+        return ok, ", ".join(f"{k}{' (mean of samples)' if point[k] is not m[k]['test'] else ''} "
+                             f"{point[k]['over_mean_pose']:.2f} [{point[k]['over_mean_pose_ci'][0]:.2f}, "
+                             f"{point[k]['over_mean_pose_ci'][1]:.2f}]" for k in keys)
+
     speakers = [k for k, e in m.items() if e["role"] == "speaker"]
     if speakers:
-        worst = max(speakers, key=lambda k: m[k]["test"]["over_mean_pose_ci"][1])
-        ok = all(m[k]["test"]["over_mean_pose_ci"][1] < 1 for k in speakers)
+        worst = max(speakers, key=lambda k: point[k]["over_mean_pose_ci"][1])
+        ok, figs = beats(speakers)
         out.append(("Every speaker model beats the mean pose on held-out utterances (section 7; our goal)", verdict(ok),
-                    ", ".join(f"{k} {m[k]['test']['over_mean_pose']:.2f} [{m[k]['test']['over_mean_pose_ci'][0]:.2f}, "
-                              f"{m[k]['test']['over_mean_pose_ci'][1]:.2f}]" for k in speakers) + f" (MSE / mean pose; worst {worst})"))
+                    figs + f" (MSE / mean pose; worst {worst})"))
     listeners = [k for k, e in m.items() if e["role"] == "listener"]
     if listeners:
-        ok = all(m[k]["test"]["over_mean_pose_ci"][1] < 1 for k in listeners)
+        ok, figs = beats(listeners)
         out.append(("The listener's head motion is predicted from the speaker's speech (abstract): every listener model "
-                    "beats the mean pose", verdict(ok),
-                    ", ".join(f"{k} {m[k]['test']['over_mean_pose']:.2f} [{m[k]['test']['over_mean_pose_ci'][0]:.2f}, "
-                              f"{m[k]['test']['over_mean_pose_ci'][1]:.2f}]" for k in listeners) + " (MSE / mean pose)"))
+                    "beats the mean pose", verdict(ok), figs + " (MSE / mean pose)"))
     sb = [k for k in ("blstm/speaker_A", "blstm/speaker_B") if k in m and "over_floor" in m[k]["test"]]
     if sb:
         out.append(("Speaker BLSTM test MSE at most 1.1 times the best achievable (our goal)",
@@ -227,6 +233,13 @@ def live_table(curve: dict) -> list[str]:
     return lines
 
 
+def mse_cells(t: dict) -> str:
+    """The table cells test MSE [95%] | / mean pose [95%] | / best achievable [95%] of one scored prediction."""
+    fl = f"{t['over_floor']:.2f} [{t['over_floor_ci'][0]:.2f}, {t['over_floor_ci'][1]:.2f}]" if "over_floor" in t else "-"
+    return (f"{t['mse']:.3f} [{t['mse_ci'][0]:.3f}, {t['mse_ci'][1]:.3f}] | {t['over_mean_pose']:.2f} "
+            f"[{t['over_mean_pose_ci'][0]:.2f}, {t['over_mean_pose_ci'][1]:.2f}] | {fl}")
+
+
 def write_report(res: dict, out: Path) -> Path:
     """REPORT.md and the figures beside it."""
     paper = load_paper_tables()
@@ -243,11 +256,12 @@ def write_report(res: dict, out: Path) -> Path:
             lines.append(f"| {k} | {e['epochs']} | {e['wall_s'] / 60:.1f} | {e['train_windows_per_epoch']} | "
                          f"{e['best_val_loss']:.4f} | no test utterances | - | - | {e['checkpoint_bytes'] / 1024:.0f} | {e['commit']} |")
             continue
-        fl = f"{t['over_floor']:.2f} [{t['over_floor_ci'][0]:.2f}, {t['over_floor_ci'][1]:.2f}]" if "over_floor" in t else "-"
-        lines.append(f"| {k} | {e['epochs']} | {e['wall_s'] / 60:.1f} | {e['train_windows_per_epoch']} | {e['best_val_loss']:.4f} | "
-                     f"{t['mse']:.3f} [{t['mse_ci'][0]:.3f}, {t['mse_ci'][1]:.3f}] | {t['over_mean_pose']:.2f} "
-                     f"[{t['over_mean_pose_ci'][0]:.2f}, {t['over_mean_pose_ci'][1]:.2f}] | {fl} | "
+        lines.append(f"| {k}{' (one sample)' if 'mean_of_samples' in t else ''} | {e['epochs']} | {e['wall_s'] / 60:.1f} | "
+                     f"{e['train_windows_per_epoch']} | {e['best_val_loss']:.4f} | {mse_cells(t)} | "
                      f"{e['checkpoint_bytes'] / 1024:.0f} | {e['commit']} |")
+        if "mean_of_samples" in t:
+            lines.append(f"| {k} (mean of {t['mean_of_samples']['n_samples']} samples) | | | | | "
+                         f"{mse_cells(t['mean_of_samples'])} | | |")
     first = next(iter(res["models"].values()), None)
     if first:
         lines += ["", "Settings: " + ", ".join(f"{k} = {v}" for k, v in first["settings"].items()), "", WHY, ""]

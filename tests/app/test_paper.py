@@ -56,6 +56,12 @@ def test_the_numbers_are_the_shipped_models(toy_run):
         assert t["mse_ci"][0] <= t["mse"] <= t["mse_ci"][1]
         assert t["over_mean_pose"] == pytest.approx(t["mse"] / t["mean_pose_mse"])
         assert t["over_floor"] == pytest.approx(t["mse"] / t["floor_mse"]) and t["floor_mse"] > 0
+        if e["family"] == "cvae":  # one sample is a draw; the mean of the samples is the CVAE's prediction under MSE
+            ms = t["mean_of_samples"]
+            assert ms["n_samples"] == TOY.n_samples and ms["mse_ci"][0] <= ms["mse"] <= ms["mse_ci"][1]
+            assert ms["over_mean_pose"] == pytest.approx(ms["mse"] / t["mean_pose_mse"])
+        else:
+            assert "mean_of_samples" not in t
 
 
 def test_the_evaluation_and_report_are_written(toy_run):
@@ -66,6 +72,9 @@ def test_the_evaluation_and_report_are_written(toy_run):
     assert mse["ci"] is None or mse["ci"][0] <= mse["value"] <= mse["ci"][1]
     report = (out / "REPORT.md").read_text()
     assert "## The paper's claims at this scale" in report and "| claim |" in report
+    scored_cvae = [k for k, e in res["models"].items() if e["family"] == "cvae" and "mse" in e["test"]]
+    for k in scored_cvae:  # its own row, and the claims read the mean of its samples
+        assert f"| {k} (mean of {TOY.n_samples} samples) |" in report and f"{k} (mean of samples)" in report
     assert "conditional mean" in ev["summary"]["speaker"] and "mismatch / MSE" in ev["summary"]["speaker"]["BLSTM"]
     assert "## Notebook 08's summary, speakers" in report and "| mean pose |" in report
     assert (out / "mse_over_floor.png").is_file()
