@@ -11,10 +11,12 @@ float16 weights and what prediction needs, no optimizer state, and every number 
 Once all eleven are there, every model is scored again and the evaluation and REPORT.md are written, all by
 the current evaluation code (which the code fingerprint leaves out: changing it never retrains).
 
-After the paper's eleven come the ten causal models of notebook 09 (our addition, not the paper's): a
+After the paper's eleven come our two sequence CVAEs (notebook 07, our addition: a latent per segment of
+frames with an AR(1) prior, on top of the combined BLSTM of the same setup), then the ten causal models of
+notebook 09 (also ours, not the paper's): a
 unidirectional LSTM per role with a look-ahead of L = 0, 3, 6, 15 and 30 frames, on the single-actor setups
 whose offline BLSTMs they are compared with. Their code fingerprint adds the causal modules, so changing
-those retrains only them.
+those retrains only them; so does our CVAE's, which adds its modules.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from headpose_lib.core.paths import REPO_ROOT, corpus_dir
 from headpose_lib.corpus.load import load_corpus
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits, fingerprint
 from headpose_lib.features.store import ensure_features
-from headpose_lib.models import causal, cvae, prior_motion
+from headpose_lib.models import causal, cvae, prior_motion, sequence_cvae
 from headpose_lib.models.blstm import BLSTMConfig
 from headpose_lib.models.causal import CausalConfig
 from headpose_lib.models.cvae import CVAEConfig
@@ -45,6 +47,7 @@ from headpose_lib.models.registry import SETUPS
 from headpose_lib.models.windows import WindowConfig
 from headpose_lib.training import cache
 from headpose_lib.training.causal import ensure_causal
+from headpose_lib.training.sequence_cvae import ensure_sequence_cvae
 from headpose_lib.training.checkpoint import load_checkpoint, write_checkpoint
 from headpose_lib.training.protocol import TrainConfig
 
@@ -59,6 +62,9 @@ CODE = ("models/blstm.py", "models/prior_motion.py", "models/cvae.py", "models/w
 # (L = 6, the issue's operating point, first; then the ends of the curve, then the rest)
 LIVE = [(f"causal_L{L}", s) for L in (6, 0, 30, 3, 15) for s in causal.SETUPS[::-1]]
 LIVE_CODE = CODE + ("models/causal.py", "training/causal.py")
+# our sequence CVAE (notebook 07) beside the paper's, on the same setups, its mean path the combined BLSTM
+OURS = [("sequence_cvae", s) for s in sequence_cvae.SETUPS]
+OURS_CODE = CODE + ("models/sequence_cvae.py", "training/sequence_cvae.py")
 
 
 @dataclass(frozen=True)
@@ -140,6 +146,13 @@ def train_model(corpus, family: str, setup: str, cfg: PaperConfig, progress: boo
         w = WindowConfig(n_steps=cfg.n_steps, span_k=cfg.span_k, hop=cfg.train_hop)
         m = BLSTMConfig(n_hidden=cfg.n_hidden, n_layers=cfg.n_layers, span_k=cfg.span_k)
         return cache.ensure_blstm(corpus, setup, w, m, tcfg, cfg.batch_size, progress)
+    if family == "sequence_cvae":  # on top of the combined BLSTM of the same setup (trained first, or loaded)
+        w = WindowConfig(n_steps=cfg.n_steps, span_k=cfg.span_k, hop=cfg.train_hop)
+        mean = train_model(corpus, "blstm", setup, cfg, progress)
+        m = sequence_cvae.SequenceCVAEConfig(n_latent=cfg.n_latent, n_hidden=cfg.n_hidden, n_layers=cfg.n_layers,
+                                             n_encoder_hidden=cfg.n_encoder_hidden, span_k=cfg.span_k,
+                                             mean_hidden=cfg.n_hidden, mean_layers=cfg.n_layers)
+        return ensure_sequence_cvae(corpus, setup, w, m, tcfg, cfg.batch_size, cfg.beta, mean, progress)
     if family == "prior_motion":
         w = WindowConfig(n_steps=cfg.n_steps, span_k=1, hop=cfg.train_hop)
         m = PriorMotionConfig(n_hidden=cfg.n_hidden, n_layers=cfg.n_layers, n_motion_hidden=cfg.n_motion_hidden,
@@ -177,10 +190,10 @@ def resolve_model(name: str, out: Path | None = None, lookahead: int | None = No
     elif lookahead is not None:
         raise HeadposeError(None, f"--lookahead {lookahead}: {name} is a bidirectional model; use paper:causal/<setup>")
     path = model_path(out, family, setup)
-    if (family, setup) not in MODELS + LIVE:
+    if (family, setup) not in MODELS + OURS + LIVE:
         causal_names = sorted({f"paper:causal/{s}" for _, s in LIVE})
         raise HeadposeError(None, f"no paper model {name!r}" + (f" with look-ahead {lookahead}" if lookahead is not None
-                                  else "") + f": choose from {sorted(f'paper:{f}/{s}' for f, s in MODELS)} (or "
+                                  else "") + f": choose from {sorted(f'paper:{f}/{s}' for f, s in MODELS + OURS)} (or "
                                   f"paper:<setup> for the BLSTM), or {causal_names} with --lookahead "
                                   f"{' '.join(map(str, causal.LOOKAHEADS))}")
     if not path.is_file():
@@ -212,8 +225,8 @@ def is_current(entry: dict | None, cfg: PaperConfig, corpus_fp: str, code_fp: st
 
 
 def fingerprint_of(family: str, fps: dict) -> str:
-    """The code fingerprint that a model of this family records: the paper's code, or it and the causal modules."""
-    return fps["live" if lookahead_of(family) is not None else "paper"]
+    """The code fingerprint that a model of this family records: the paper's code, or it and our family's modules."""
+    return fps["live" if lookahead_of(family) is not None else "ours" if family == "sequence_cvae" else "paper"]
 
 
 def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only: list[str] | None = None,
@@ -221,10 +234,11 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
     """Train every model not yet current, score each as it lands, then write the whole evaluation and report."""
     root = ensure_paper_corpus(corpus or REPO_ROOT / "data" / "paper", cfg.seed)
     prepared, store, split = ensure_prepared(root), ensure_features(root), ensure_splits(root)
-    corpus_fp, fps = fingerprint(load_corpus(root)), {"paper": code_fingerprint(), "live": code_fingerprint(LIVE_CODE)}
+    corpus_fp = fingerprint(load_corpus(root))
+    fps = {"paper": code_fingerprint(), "live": code_fingerprint(LIVE_CODE), "ours": code_fingerprint(OURS_CODE)}
     res = load_results(out)
     res["corpus"] = {"path": str(root), "fingerprint": corpus_fp, "splits": split.counts()}
-    todo = [(f, s) for f, s in MODELS + (LIVE if live else []) if only is None or f"{f}/{s}" in only or s in only]
+    todo = [(f, s) for f, s in MODELS + OURS + (LIVE if live else []) if only is None or f"{f}/{s}" in only or s in only]
 
     def current(family, setup):
         return is_current(res["models"].get(f"{family}/{setup}"), cfg, corpus_fp, fingerprint_of(family, fps),
@@ -261,12 +275,12 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
         if on_model is not None:
             on_model(key, res)
     if evaluate and all(model_path(out, f, s).is_file() for f, s in MODELS):
-        present = MODELS + [m for m in LIVE if f"{m[0]}/{m[1]}" in res["models"] and model_path(out, *m).is_file()]
+        present = MODELS + [m for m in OURS + LIVE if f"{m[0]}/{m[1]}" in res["models"] and model_path(out, *m).is_file()]
         for family, setup in present:  # every model scored again by the code that writes the evaluation beside it
             res["models"][f"{family}/{setup}"]["test"] = paper_eval.score_model(root, prepared, store, split, family, setup,
                                                                                model_path(out, family, setup), cfg)
         res["evaluation"] = paper_eval.evaluate_all(root, prepared, store, split,
-                                                    {m: model_path(out, *m) for m in MODELS}, cfg)
+                                                    {m: model_path(out, *m) for m in present if m not in LIVE}, cfg)
         res["live"] = paper_eval.lookahead_curve(res, LIVE)
         res["evaluated_at_commit"] = commit()
         save_results(res, out)
@@ -276,13 +290,13 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
 
 def add_paper_parser(subparsers) -> None:
     """Register `headpose paper`."""
-    p = subparsers.add_parser("paper", help="the paper's experiment at its scale: corpus, 11 models (and 10 causal ones), results/paper/")
+    p = subparsers.add_parser("paper", help="the paper's experiment at its scale: corpus, 11 models (our 2 CVAEs, 10 causal ones), results/paper/")
     p.add_argument("--corpus", type=Path, default=REPO_ROOT / "data" / "paper", help="paper corpus folder (made if missing)")
     p.add_argument("--out", type=Path, default=RESULTS, help="results folder")
     p.add_argument("--only", nargs="*", help="train only these models (family/setup or setup)")
     p.add_argument("--commit", action="store_true", help="git commit results/paper after each model lands")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    p.add_argument("--no-live", action="store_true", help="only the paper's eleven models, not notebook 09's causal ones")
+    p.add_argument("--no-live", action="store_true", help="not notebook 09's causal models")
     p.set_defaults(func=_paper)
 
 

@@ -16,7 +16,7 @@ from headpose_lib.corpus import stats
 from headpose_lib.corpus.load import load_corpus
 from headpose_lib.evaluation.recombination import paper_hop
 from headpose_lib.evaluation import metrics, scoring
-from headpose_lib.models import causal, cvae, prior_motion
+from headpose_lib.models import causal, cvae, prior_motion, sequence_cvae
 from headpose_lib.models.registry import SETUPS, setup_utterances
 from headpose_lib.models.windows import WindowConfig, predict_utterance, window_starts
 from headpose_lib.synthetic import truth
@@ -52,7 +52,7 @@ def alternatives(corpus, prepared, test, group: str, k: int) -> list[np.ndarray]
 
 def predict(family: str, model, ckpt: dict, prepared, u, features: np.ndarray, n_samples: int, seed: int,
             removed) -> np.ndarray:
-    """Predictions (S, T, 3) of one test utterance: S = 1 but for CVAE samples."""
+    """Predictions (S, T, 3) of one test utterance: S = 1 but for the CVAEs' samples."""
     w = WindowConfig(**ckpt["extra"]["window"])
     if family == "blstm":
         return predict_utterance(model, features, w, paper_hop(w))[0][None]  # the paper's recombination
@@ -61,7 +61,8 @@ def predict(family: str, model, ckpt: dict, prepared, u, features: np.ndarray, n
     if family == "prior_motion":
         s = prior_motion.start_motion(prepared, u, ckpt["extra"]["role"], model.config.n_prior, removed)
         return prior_motion.rollout(model, features, s, w.n_steps)[0][None]
-    return cvae.sample_utterance(model, features, w, n_samples, scoring.utterance_seed(seed, u), hop=paper_hop(w))[0]
+    sampler = sequence_cvae if family == "sequence_cvae" else cvae
+    return sampler.sample_utterance(model, features, w, n_samples, scoring.utterance_seed(seed, u), hop=paper_hop(w))[0]
 
 
 def score_model(root, prepared, store, split, family: str, setup: str, path, cfg) -> dict:
@@ -103,7 +104,7 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
                             "floor_mse": float(sum(sq["floor"][first:]) / n_g) if alts is not None else None,
                             "speed_deg_s": float(np.mean([np.linalg.norm(metrics.velocity(p[0] * prepared.std), axis=1).mean()
                                                           for p in preds]))}
-        if family == "cvae" and alts is not None:
+        if family in ("cvae", "sequence_cvae") and alts is not None:
             out["groups"][g]["spread_over_true"] = float(np.mean([metrics.pairwise_distance(p) / metrics.pairwise_distance(a)
                                                                   for p, a in zip(preds, alts)]))
             out["groups"][g]["mean_of_samples_mse"] = float(np.mean(np.concatenate(
@@ -156,11 +157,12 @@ def recorded_tables(root, prepared, split, k: int) -> dict:
 def summary_with_intervals(root, prepared, store, split, paths: dict, cfg) -> dict:
     """Notebook 08's summary on the paper models ((family, setup) -> checkpoint), bootstrap-able metrics with 95% intervals."""
     corpus = load_corpus(root)
-    models = {"BLSTM": {}, "prior motion": {}, "CVAE": {}}
-    fam = {"BLSTM": "blstm", "prior motion": "prior_motion", "CVAE": "cvae"}
+    fam = {"BLSTM": "blstm", "prior motion": "prior_motion", "CVAE": "cvae", "CVAE (ours)": "sequence_cvae"}
+    models = {row: {} for row in fam}
     for row, setups in scoring.TABLE_SETUPS.items():
         for s in set(setups.values()):
-            models[row][s] = load_model(paths[(fam[row], s)])[0]
+            if (fam[row], s) in paths:  # our CVAE's row once its models have landed
+                models[row][s] = load_model(paths[(fam[row], s)])[0]
     models["window"] = WindowConfig(n_steps=cfg.n_steps, span_k=cfg.span_k, hop=cfg.train_hop)
     test = split.of("test")
     ts = scoring.build_test_set(corpus, prepared, store, test, cfg.n_alternatives)

@@ -13,6 +13,7 @@ from headpose_lib.corpus import stats
 
 TABLES = {"blstm": ("table2_blstm", "Table 2 (BLSTM)"), "prior_motion": ("table3_prior_motion", "Table 3 (prior motion)"),
           "cvae": ("table4_cvae", "Table 4 (CVAE)")}
+OURS = {"sequence_cvae": ("table4_cvae", "Table 4 with our sequence CVAE (our addition, notebook 07)")}
 PAPER_SETUPS = {  # which of our models fills each group of the paper's table
     "blstm": {g: g for g in stats.GROUPS},
     "prior_motion": {"speaker_A": "speaker_A", "speaker_B": "speaker_B", "listener_A": "listener_AB",
@@ -20,6 +21,7 @@ PAPER_SETUPS = {  # which of our models fills each group of the paper's table
     "cvae": {"speaker_A": "speaker_AB", "speaker_B": "speaker_AB", "listener_A": "listener_AB",
              "listener_B": "listener_AB"},
 }
+PAPER_SETUPS["sequence_cvae"] = PAPER_SETUPS["cvae"]
 
 
 def family_table(res: dict, family: str) -> dict | None:
@@ -59,9 +61,6 @@ def claims(res: dict) -> list[tuple[str, str, str]]:
     ref = res.get("evaluation", {}).get("tables", {}).get("test_recorded")
     cond = res.get("evaluation", {}).get("tables", {}).get("test_conditional_mean")
 
-    def verdict(ok):
-        return "holds" if ok else "does not hold"
-
     m = {k: e for k, e in m.items() if "mse" in e["test"] and e["family"] in TABLES}  # the paper's, with test utterances
     point = {k: e["test"].get("mean_of_samples", e["test"]) for k, e in m.items()}  # a CVAE predicts by its samples' mean
 
@@ -76,17 +75,17 @@ def claims(res: dict) -> list[tuple[str, str, str]]:
     if speakers:
         worst = max(speakers, key=lambda k: point[k]["over_mean_pose_ci"][1])
         ok, figs = beats(speakers)
-        out.append(("Every speaker model beats the mean pose on held-out utterances (section 7; our goal)", verdict(ok),
+        out.append(("Every speaker model beats the mean pose on held-out utterances (section 7; our goal)", verdict_of(ok),
                     figs + f" (MSE / mean pose; worst {worst})"))
     listeners = [k for k, e in m.items() if e["role"] == "listener"]
     if listeners:
         ok, figs = beats(listeners)
         out.append(("The listener's head motion is predicted from the speaker's speech (abstract): every listener model "
-                    "beats the mean pose", verdict(ok), figs + " (MSE / mean pose)"))
+                    "beats the mean pose", verdict_of(ok), figs + " (MSE / mean pose)"))
     sb = [k for k in ("blstm/speaker_A", "blstm/speaker_B") if k in m and "over_floor" in m[k]["test"]]
     if sb:
         out.append(("Speaker BLSTM test MSE at most 1.1 times the best achievable (our goal)",
-                    verdict(all(m[k]["test"]["over_floor"] <= 1.1 for k in sb)),
+                    verdict_of(all(m[k]["test"]["over_floor"] <= 1.1 for k in sb)),
                     ", ".join(f"{k} {m[k]['test']['over_floor']:.2f} [{m[k]['test']['over_floor_ci'][0]:.2f}, "
                               f"{m[k]['test']['over_floor_ci'][1]:.2f}]" for k in sb) + " (MSE / floor)"))
     if all(k in m for k in ("blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB")) and all(
@@ -94,14 +93,14 @@ def claims(res: dict) -> list[tuple[str, str, str]]:
             for s in ("speaker_A", "speaker_B")):
         single = sum(m[f"blstm/{s}"]["test"]["groups"][s]["mse"] for s in ("speaker_A", "speaker_B"))
         comb = sum(m["blstm/speaker_AB"]["test"]["groups"][s]["mse"] for s in ("speaker_A", "speaker_B"))
-        out.append(("A BLSTM works better for a single actor than for both (section 4.1)", verdict(single < comb),
+        out.append(("A BLSTM works better for a single actor than for both (section 4.1)", verdict_of(single < comb),
                     f"summed MSE over speaker A and B test groups: single-actor models {single:.3f}, combined model {comb:.3f}"))
     blstm = family_table(res, "blstm")
     if blstm and cond:
         sp = stats.as_array(blstm)[:2] / stats.as_array(cond)[:2]  # (2 speaker groups, 2 deltas, 3 axes)
         n_ok = int((np.abs(sp - 1) <= 0.25).sum())
         out.append(("The speaker BLSTM's delta statistics are within 25% of the conditional mean's in at least 8 of "
-                    "12 speaker cells (our goal)", verdict(n_ok >= 8), f"{n_ok} of 12 cells; ratios "
+                    "12 speaker cells (our goal)", verdict_of(n_ok >= 8), f"{n_ok} of 12 cells; ratios "
                     + ", ".join(f"{v:.2f}" for v in sp.ravel())))
     if ref:
         fams = {f: family_table(res, f) for f in TABLES}
@@ -110,19 +109,59 @@ def claims(res: dict) -> list[tuple[str, str, str]]:
                 continue
             r = stats.ratio_table(t, ref)
             out.append((f"{TABLES[f][1]}: predictions a little smoother than the recorded motion (section 7)",
-                        verdict(0.2 <= np.median(r) < 1), f"median ratio to the recorded test utterances "
+                        verdict_of(0.2 <= np.median(r) < 1), f"median ratio to the recorded test utterances "
                         f"{np.median(r):.2f}; {int((r < 1).sum())} of 24 cells below 1; range {r.min():.2f}-{r.max():.2f}"))
         if fams["prior_motion"] is not None:
             r = stats.ratio_table(fams["prior_motion"], ref)
             out.append(("Prior motion: smoother still with the combined listener model (section 7.2)",
-                        verdict(np.median(r[2:]) < np.median(r[:2])),
+                        verdict_of(np.median(r[2:]) < np.median(r[:2])),
                         f"median ratio speakers {np.median(r[:2]):.2f}, listeners (combined model) {np.median(r[2:]):.2f}"))
         if all(t is not None for t in fams.values()):
             d = {f: mean_abs_log(t, ref) for f, t in fams.items()}
             out.append(("The CVAE's delta statistics are the closest to the corpus (section 7.3)",
-                        verdict(min(d, key=d.get) == "cvae"),
+                        verdict_of(min(d, key=d.get) == "cvae"),
                         "mean |log ratio| to the recorded test utterances: " + ", ".join(f"{f} {v:.2f}" for f, v in d.items())))
+    return out + cvae_goals(res)
+
+
+def cvae_goals(res: dict) -> list[tuple[str, str, str]]:
+    """Issue 14's goals for the paper's CVAE and ours, where their models and the evaluation are there."""
+    out = []
+    tables = res.get("evaluation", {}).get("tables", {})
+    summary = res.get("evaluation", {}).get("summary", {})
+    for family, row in (("cvae", "CVAE"), ("sequence_cvae", "CVAE (ours)")):
+        t, true = family_table(res, family), tables.get("test_true_alternative")
+        if not t or not true or not all(row in summary.get(r, {}) for r in ("speaker", "listener")):
+            continue
+        name = "the paper's CVAE" if family == "cvae" else "our sequence CVAE"
+        r = stats.ratio_table(t, true)  # (4 groups, 2 deltas, 3 axes) sample / true alternative
+        n_ok = int((np.abs(r - 1) <= 0.25).sum())
+        out.append((f"Issue 14, {name}: delta statistics within 25% of the true alternatives' in at least 16 of 24 "
+                    "cells", verdict_of(n_ok >= 16), f"{n_ok} of 24 cells; median ratio {np.median(r):.2f}"))
+        speed = {role: summary[role][row]["speed deg/s"]["value"] / summary[role]["true alternative"]["speed deg/s"]["value"]
+                 for role in ("speaker", "listener")}
+        out.append((f"Issue 14, {name}: speed within 25% of the truth's", verdict_of(all(abs(v - 1) <= 0.25 for v in
+                    speed.values())), ", ".join(f"{k} {v:.2f} of the true alternatives'" for k, v in speed.items())))
+        spread = {role: summary[role][row]["spread / true"]["value"] for role in ("speaker", "listener")}
+        out.append((f"Issue 14, {name}: spread across samples 0.75-1.33 of the true spread",
+                    verdict_of(all(0.75 <= v <= 1.33 for v in spread.values())),
+                    ", ".join(f"{k} {v:.2f}" for k, v in spread.items())))
+        ratios = {}
+        for setup in ("speaker_AB", "listener_AB"):
+            e, b = res["models"].get(f"{family}/{setup}"), res["models"].get(f"blstm/{setup}")
+            if e and b and "mean_of_samples" in e["test"] and "mse" in b["test"]:
+                ratios[setup] = e["test"]["mean_of_samples"]["mse"] / b["test"]["mse"]
+        if ratios:
+            n = res["models"][f"{family}/speaker_AB"]["test"]["mean_of_samples"]["n_samples"]
+            out.append((f"Issue 14, {name}: the mean of {n} samples within 1.15 times the BLSTM's MSE",
+                        verdict_of(all(v <= 1.15 for v in ratios.values())),
+                        ", ".join(f"{k} {v:.2f} of blstm/{k}" for k, v in ratios.items())))
     return out
+
+
+def verdict_of(ok: bool) -> str:
+    """holds / does not hold."""
+    return "holds" if ok else "does not hold"
 
 
 def figure_ratios(res: dict, path: Path) -> Path | None:
@@ -268,7 +307,7 @@ def write_report(res: dict, out: Path) -> Path:
     tables = res.get("evaluation", {}).get("tables", {})
     if tables.get("test_recorded"):
         lines += ["## Tables 2-4 beside the paper's", ""]
-        for f, (key, title) in TABLES.items():
+        for f, (key, title) in {**TABLES, **OURS}.items():
             ours = family_table(res, f)
             if ours:
                 lines += md_table(ours, tables["test_recorded"], paper[key], paper["table1_corpus"], title)

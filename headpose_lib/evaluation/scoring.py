@@ -48,11 +48,12 @@ from headpose_lib.corpus.load import Utterance
 from headpose_lib.corpus.splits import NoData
 from headpose_lib.evaluation import coupling, metrics
 from headpose_lib.evaluation.recombination import paper_hop
-from headpose_lib.models import blstm, cvae, prior_motion
+from headpose_lib.models import blstm, cvae, prior_motion, sequence_cvae
 from headpose_lib.models.registry import setup_utterances
 from headpose_lib.models.windows import WindowConfig, predict_utterance
 from headpose_lib.training import cache
 from headpose_lib.training.protocol import TrainConfig
+from headpose_lib.training.sequence_cvae import ensure_sequence_cvae as ensure_ours
 
 GROUPS = stats.GROUPS
 ROLE_GROUPS = {"speaker": ("speaker_A", "speaker_B"), "listener": ("listener_A", "listener_B")}
@@ -61,6 +62,7 @@ TABLE_SETUPS = {  # which trained setup predicts each group, as in the paper's T
     "prior motion": {"speaker_A": "speaker_A", "speaker_B": "speaker_B", "listener_A": "listener_AB", "listener_B": "listener_AB"},
     "CVAE": {"speaker_A": "speaker_AB", "speaker_B": "speaker_AB", "listener_A": "listener_AB", "listener_B": "listener_AB"},
 }
+TABLE_SETUPS["CVAE (ours)"] = TABLE_SETUPS["CVAE"]  # our sequence CVAE (notebook 07), in the same setups
 FD = ("FD pose", "FD d1", "FD d2")
 # metric -> which way is better: "low", "high", "one" (a ratio to the truth, best at 1), "truth" (nearest the
 # value of its row in TRUTH_ROW) or "context" (read beside another column)
@@ -92,6 +94,7 @@ class Sizes:
     max_epochs: int | None = 8
     patience: int = 2
     seed: int = 0
+    segment: int = 4  # frames per latent of our sequence CVAE
 
 
 def ensure_models(corpus, sz: Sizes, progress: bool = True) -> dict[str, dict]:
@@ -104,10 +107,13 @@ def ensure_models(corpus, sz: Sizes, progress: bool = True) -> dict[str, dict]:
                                          n_prior=sz.n_prior)
     cm = cvae.CVAEConfig(n_latent=sz.n_latent, n_hidden=sz.n_hidden, n_layers=sz.n_layers,
                          n_encoder_hidden=sz.n_encoder_hidden, span_k=sz.span_k)
-    out = {"BLSTM": {}, "prior motion": {}, "CVAE": {}, "window": w}
+    out = {"BLSTM": {}, "prior motion": {}, "CVAE": {}, "CVAE (ours)": {}, "window": w}
     make = {"BLSTM": lambda s: cache.ensure_blstm(corpus, s, w, bm, tcfg, sz.batch_size, progress),
             "prior motion": lambda s: cache.ensure_prior_motion(corpus, s, w1, pmc, tcfg, sz.batch_size, progress),
-            "CVAE": lambda s: cache.ensure_cvae(corpus, s, w, cm, tcfg, sz.batch_size, sz.beta, progress)}
+            "CVAE": lambda s: cache.ensure_cvae(corpus, s, w, cm, tcfg, sz.batch_size, sz.beta, progress),
+            "CVAE (ours)": lambda s: ensure_ours(corpus, s, w, sequence_config(sz), tcfg, sz.batch_size, sz.beta,
+                                                 cache.ensure_blstm(corpus, s, w, bm, tcfg, sz.batch_size, progress),
+                                                 progress)}
     for family, ensure in make.items():
         for s in sorted(set(TABLE_SETUPS[family].values())):
             try:
@@ -115,6 +121,13 @@ def ensure_models(corpus, sz: Sizes, progress: bool = True) -> dict[str, dict]:
             except NoData as e:  # a setup without data is left out
                 print(f"{family} {s}: {e.problem}")
     return out
+
+
+def sequence_config(sz: Sizes) -> sequence_cvae.SequenceCVAEConfig:
+    """Our sequence CVAE at the notebooks' sizes, its mean path the combined BLSTM of the same sizes."""
+    return sequence_cvae.SequenceCVAEConfig(n_latent=sz.n_latent, segment=sz.segment, n_hidden=sz.n_hidden,
+                                            n_layers=sz.n_layers, n_encoder_hidden=sz.n_encoder_hidden,
+                                            span_k=sz.span_k, mean_hidden=sz.n_hidden, mean_layers=sz.n_layers)
 
 
 def group_of(u: Utterance, role: str) -> str:
@@ -191,7 +204,8 @@ def model_predictor(family: str, models: dict, prepared, n_samples: int = 1, see
             if family == "prior motion":
                 s = prior_motion.start_motion(prepared, u, role, model.config.n_prior, removed)
                 return prior_motion.rollout(model, features, s, w.n_steps)[0][None]  # (1, T, 3)
-            return cvae.sample_utterance(model, features, w, n_samples, utterance_seed(seed, u), hop=hop)[0]  # (S, T, 3)
+            sampler = cvae if family == "CVAE" else sequence_cvae
+            return sampler.sample_utterance(model, features, w, n_samples, utterance_seed(seed, u), hop=hop)[0]  # (S, T, 3)
         return predict
     return for_group
 
@@ -471,10 +485,11 @@ def relative_fd(rows: dict[str, dict], ceiling: str = "true alternative") -> dic
 
 def predictors(models: dict, prepared, store, train: list[Utterance], n_samples: int, seed: int = 0,
                hop: int | None = None) -> dict:
-    """Every row's predictor (group -> predictor): the three models (windows `hop` apart, default the paper's), then the baselines."""
+    """Every row's predictor (group -> predictor): the models (windows `hop` apart, default the paper's), then the baselines."""
     return {"BLSTM": model_predictor("BLSTM", models, prepared, hop=hop),
             "prior motion": model_predictor("prior motion", models, prepared),
             "CVAE": model_predictor("CVAE", models, prepared, n_samples, seed, hop),
+            "CVAE (ours)": model_predictor("CVAE (ours)", models, prepared, n_samples, seed, hop),
             "mean pose": mean_pose_predictor(prepared, train), "random clip": random_clip_predictor(prepared, train, seed),
             "nearest neighbour": nearest_neighbour_predictor(prepared, store, train), "copy speaker": copy_speaker_predictor()}
 

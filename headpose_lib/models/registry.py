@@ -1,4 +1,4 @@
-"""What can be trained: the three model families of section 4, our causal one, and the paper's training setups (section 5).
+"""What can be trained: the three model families of section 4, our sequence CVAE and causal LSTM, and the paper's training setups (section 5).
 
 The training cache (`training/cache.py`) and prediction (`app/predict.py`) look families up here, so the
 model modules never import the code that trains them.
@@ -10,12 +10,14 @@ from headpose_lib.models.blstm import BLSTM, BLSTMConfig
 from headpose_lib.models.causal import CausalConfig, CausalLSTM
 from headpose_lib.models.cvae import CVAE, CVAEConfig
 from headpose_lib.models.prior_motion import PriorMotionBLSTM, PriorMotionConfig
+from headpose_lib.models.sequence_cvae import SequenceCVAE, SequenceCVAEConfig
 
 # family name -> (model class, config class)
 FAMILIES = {
     "blstm": (BLSTM, BLSTMConfig),
     "prior_motion": (PriorMotionBLSTM, PriorMotionConfig),
     "cvae": (CVAE, CVAEConfig),
+    "sequence_cvae": (SequenceCVAE, SequenceCVAEConfig),  # our addition: a latent per segment (notebook 07)
     "causal": (CausalLSTM, CausalConfig),  # our addition for live use (notebook 09)
 }
 

@@ -21,7 +21,7 @@ TOY = paper.PaperConfig(n_steps=32, span_k=3, train_hop=16, n_hidden=8, n_motion
 
 @pytest.fixture(scope="module")
 def toy_run(tmp_path_factory):
-    """A whole run on a small corpus: 11 toy models and 10 causal ones, their scores, the evaluation and the report."""
+    """A whole run on a small corpus: 11 toy models, our 2 CVAEs and 10 causal ones, their scores, evaluation and report."""
     root = tmp_path_factory.mktemp("paper")
     corpus = generate(root / "corpus", Profile("toy", n_sessions=8, utterances_per_session=10), seed=5)
     out = root / "results"
@@ -31,13 +31,14 @@ def toy_run(tmp_path_factory):
 
 def test_every_model_is_trained_scored_and_shipped(toy_run):
     corpus, out, res = toy_run
-    assert sorted(res["models"]) == sorted(f"{f}/{s}" for f, s in paper.MODELS + paper.LIVE)
-    assert len(paper.MODELS) == 11 and len(paper.LIVE) == 10
+    assert sorted(res["models"]) == sorted(f"{f}/{s}" for f, s in paper.MODELS + paper.OURS + paper.LIVE)
+    assert len(paper.MODELS) == 11 and len(paper.OURS) == 2 and len(paper.LIVE) == 10
     for key, e in res["models"].items():
         assert e["settings"] == TOY.training_settings() and e["wall_s"] > 0 and e["epochs"] == 1
         assert e["corpus_fingerprint"] == res["corpus"]["fingerprint"] and len(e["code_fingerprint"]) == 16
-        causal = key.startswith("causal_L")  # the causal models' fingerprint adds their own modules
-        assert e["code_fingerprint"] == paper.code_fingerprint(paper.LIVE_CODE if causal else paper.CODE)
+        # our families' fingerprints add their own modules
+        code = paper.LIVE_CODE if key.startswith("causal_L") else paper.OURS_CODE if key.startswith("sequence") else paper.CODE
+        assert e["code_fingerprint"] == paper.code_fingerprint(code)
         shipped = load_checkpoint(out / e["checkpoint"])
         assert shipped["optimizer"] is None and "rng" not in shipped
         assert {v.dtype for v in shipped["state_dict"].values() if v.is_floating_point()} == {torch.float16}
@@ -56,7 +57,7 @@ def test_the_numbers_are_the_shipped_models(toy_run):
         assert t["mse_ci"][0] <= t["mse"] <= t["mse_ci"][1]
         assert t["over_mean_pose"] == pytest.approx(t["mse"] / t["mean_pose_mse"])
         assert t["over_floor"] == pytest.approx(t["mse"] / t["floor_mse"]) and t["floor_mse"] > 0
-        if e["family"] == "cvae":  # one sample is a draw; the mean of the samples is the CVAE's prediction under MSE
+        if e["family"] in ("cvae", "sequence_cvae"):  # one sample is a draw; the mean of the samples is the CVAE's prediction under MSE
             ms = t["mean_of_samples"]
             assert ms["n_samples"] == TOY.n_samples and ms["mse_ci"][0] <= ms["mse"] <= ms["mse_ci"][1]
             assert ms["over_mean_pose"] == pytest.approx(ms["mse"] / t["mean_pose_mse"])
@@ -73,6 +74,7 @@ def test_the_evaluation_and_report_are_written(toy_run):
     report = (out / "REPORT.md").read_text()
     assert "## The paper's claims at this scale" in report and "| claim |" in report
     scored_cvae = [k for k, e in res["models"].items() if e["family"] == "cvae" and "mse" in e["test"]]
+    assert "CVAE (ours)" in ev["summary"]["speaker"] and "Issue 14, our sequence CVAE" in report
     for k in scored_cvae:  # its own row, and the claims read the mean of its samples
         assert f"| {k} (mean of {TOY.n_samples} samples) |" in report and f"{k} (mean of samples)" in report
     assert "conditional mean" in ev["summary"]["speaker"] and "mismatch / MSE" in ev["summary"]["speaker"]["BLSTM"]
@@ -106,6 +108,7 @@ def test_short_model_names(toy_run, tmp_path):
     corpus, out, res = toy_run
     assert paper.resolve_model("paper:speaker_A", out) == out / "models" / "blstm-speaker_A.pt"
     assert paper.resolve_model("paper:cvae/listener_AB", out) == out / "models" / "cvae-listener_AB.pt"
+    assert paper.resolve_model("paper:sequence_cvae/speaker_AB", out) == out / "models" / "sequence_cvae-speaker_AB.pt"
     with pytest.raises(HeadposeError, match="no paper model"):
         paper.resolve_model("paper:cvae/speaker_A", out)
     with pytest.raises(HeadposeError, match="not trained yet"):
@@ -125,6 +128,17 @@ def test_predict_takes_a_short_name(toy_run, tmp_path, monkeypatch):
     assert main(["predict", str(wav), "--model", "paper:speaker_AB", "--role", "speaker",
                  "--out", str(tmp_path / "head.npz"), "--quiet"]) == 0
     assert (tmp_path / "head.npz").is_file()
+    from headpose_lib.app.export import read_motion_samples
+    picked = {}
+    for name, model in (("default", []), ("ours", ["--model", "paper:sequence_cvae/listener_AB"]),
+                        ("paper", ["--model", "paper:cvae/listener_AB"])):  # samples come from our CVAE by default
+        assert main(["predict", str(wav), *model, "--role", "listener", "--samples", "2",
+                     "--out", str(tmp_path / f"{name}.npz"), "--quiet"]) == 0
+        picked[name] = read_motion_samples(tmp_path / f"{name}.npz")
+    assert picked["default"].shape[0] == 2 and np.array_equal(picked["default"], picked["ours"])
+    assert not np.allclose(picked["default"], picked["paper"])
+    assert main(["predict", str(wav), "--role", "speaker", "--out", str(tmp_path / "one.npz"), "--quiet"]) == 0
+    np.testing.assert_array_equal(read_motion_samples(tmp_path / "one.npz"), read_motion_samples(tmp_path / "head.npz"))
 
 
 COMMITTED = paper.RESULTS / "results.json"

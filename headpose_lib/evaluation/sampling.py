@@ -1,0 +1,63 @@
+"""How a generative model's samples compare with the generator's true alternatives (notebook 07, issue 14).
+
+For a set of test utterances, given each one's samples (S, T, 3), the generator's K true alternatives
+(K, T, 3) and the recorded track (T, 3), all normalised:
+- `cells`: the Table 1 cells of the first sample of each utterance over those of the first alternative,
+  by group (speaker_A ... listener_B), and how many lie within 25%;
+- `speed`: the mean angular speed in deg/s over the alternatives'; `above_2hz`: the share of power above
+  2 Hz over the alternatives';
+- `across`: the spread across samples (mean pairwise RMS distance) over the alternatives'; `within`: each
+  sample's own spread over time (its mean removed) over the alternatives';
+- `mean_mse`: the MSE of the mean of the samples against the recording (the model's prediction under MSE).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from headpose_lib.corpus import stats
+from headpose_lib.evaluation import figures, metrics
+
+WITHIN = 0.25  # a cell "within 25%" of the truth's: |ratio - 1| <= 0.25
+
+
+def within_spread(tracks) -> float:
+    """Mean over tracks and axes of the standard deviation over time, each track's own mean removed."""
+    return float(np.mean([np.std(t - t.mean(0), axis=0).mean() for t in tracks]))
+
+
+def speed(tracks, deg: np.ndarray) -> float:
+    """Mean angular speed in deg/s of normalised tracks (T, 3), deg the degrees per normalised unit (3,)."""
+    return float(np.mean([np.linalg.norm(metrics.velocity(t * deg), axis=1).mean() for t in tracks]))
+
+
+def fast_share(tracks, deg: np.ndarray, hz: float = 2.0) -> float:
+    """The share of power above hz, mean over the axes, of normalised tracks."""
+    return float(figures.energy_above(*figures.power_spectrum([t * deg for t in tracks]), hz).mean())
+
+
+def cell_ratios(samples: list[np.ndarray], alternatives: list[np.ndarray], groups: list[str]) -> dict[str, np.ndarray]:
+    """group -> (2 deltas, 3 axes) Table 1 cells of the first samples over those of the first alternatives."""
+    out = {}
+    for g in dict.fromkeys(groups):
+        mine = [s[0] for s, h in zip(samples, groups) if h == g]
+        true = [a[0] for a, h in zip(alternatives, groups) if h == g]
+        a, b = stats.table1({g: mine})[g], stats.table1({g: true})[g]
+        out[g] = np.array([a["delta1"], a["delta2"]], float) / np.array([b["delta1"], b["delta2"]], float)
+    return out
+
+
+def sample_figures(samples: list[np.ndarray], alternatives: list[np.ndarray], recorded: list[np.ndarray],
+                   groups: list[str], deg: np.ndarray) -> dict:
+    """The figures of the module docstring for one model's samples of a set of test utterances."""
+    first, true = [s[0] for s in samples], [a[0] for a in alternatives]
+    r = np.stack(list(cell_ratios(samples, alternatives, groups).values()))  # (groups, 2, 3)
+    frames = sum(len(t) for t in recorded)
+    return {"cells_within": int((np.abs(r - 1) <= WITHIN).sum()), "n_cells": int(r.size),
+            "delta1": float(r[:, 0].mean()), "delta2": float(r[:, 1].mean()),
+            "speed": speed(first, deg) / speed(true, deg), "speed_deg_s": speed(first, deg),
+            "above_2hz": fast_share(first, deg) / fast_share(true, deg),
+            "across": float(np.mean([metrics.pairwise_distance(s) for s in samples])
+                            / np.mean([metrics.pairwise_distance(a) for a in alternatives])),
+            "within": within_spread(first) / within_spread(true),
+            "mean_mse": float(sum(((s.mean(0) - t) ** 2).sum() for s, t in zip(samples, recorded)) / (3 * frames))}

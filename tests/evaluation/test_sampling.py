@@ -1,0 +1,37 @@
+"""Samples against the true alternatives: the figures are 1 for true draws and fall for smooth, alike samples."""
+
+import numpy as np
+
+from headpose_lib.evaluation import sampling
+
+
+def _alternatives(seed, n_utt=6, K=6, T=400):
+    """K draws (K, T, 3) per utterance of a random walk smoothed a little, and a recording of each."""
+    r = np.random.default_rng(seed)
+    walk = lambda n: np.cumsum(r.standard_normal((n, T, 3)) * 0.05, axis=1)  # noqa: E731
+    alts = [walk(K) for _ in range(n_utt)]
+    return alts, [walk(1)[0] for _ in range(n_utt)]
+
+
+def test_true_draws_score_one_and_the_counts_add_up():
+    alts, rec = _alternatives(0)
+    other, _ = _alternatives(1)  # other draws of the same process
+    groups = ["speaker_A"] * 3 + ["speaker_B"] * 3
+    f = sampling.sample_figures(other, alts, rec, groups, np.ones(3))
+    assert f["n_cells"] == 12 and 0 <= f["cells_within"] <= 12
+    for k in ("delta1", "delta2", "speed", "across", "within"):
+        assert 0.7 < f[k] < 1.4, (k, f[k])
+    same = sampling.sample_figures(alts, alts, rec, groups, np.ones(3))
+    assert same["cells_within"] == 12 and same["speed"] == 1 == same["across"] == same["within"]
+    mean = np.mean([((a.mean(0) - t) ** 2).mean() for a, t in zip(alts, rec)])  # every utterance is as long
+    assert np.isclose(same["mean_mse"], mean)
+
+
+def test_smooth_alike_samples_score_low():
+    alts, rec = _alternatives(0)
+    kernel = np.ones(15) / 15
+    smooth = [np.repeat(np.stack([np.apply_along_axis(np.convolve, 0, a.mean(0), kernel, "same")]), 4, 0) + 0.01 * i
+              for i, a in enumerate(alts)]  # four near-identical samples of the smoothed mean
+    f = sampling.sample_figures(smooth, alts, rec, ["listener_A"] * 6, np.ones(3))
+    assert f["speed"] < 0.5 and f["delta1"] < 0.5 and f["across"] < 0.1 and f["cells_within"] == 0
+    assert sampling.speed([np.zeros((10, 3))], np.ones(3)) == 0
