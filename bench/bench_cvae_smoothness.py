@@ -148,7 +148,8 @@ def main(argv=None) -> None:
 def markdown(record: dict) -> str:
     """The table as markdown, with how it was made."""
     lines = ["# Where the CVAE's smoothness comes from (quick corpus, speaker test utterances)", "",
-             f"`{record['command']}` at commit {record['commit']}, {record['wall_s'] / 60:.1f} min; "
+             f"`{record['command']}` at commit {record['commit']}, {record['wall_s'] / 60:.1f} min (its models come "
+             f"from the checkpoint cache where they are there; training all twelve takes about 12 min on 2 cores); "
              f"{record['n_test']} utterances, {record['samples']} samples each, {record['alternatives']} true "
              f"alternatives. Every column but the last is a ratio to the true alternatives' (1 is right).", "",
              "| row | delta1 | delta2 | cells within 25% | speed | power > 2 Hz | spread across | spread within | "
