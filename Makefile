@@ -46,13 +46,13 @@ paper: install
 	$(VENV)/bin/headpose paper --corpus "$(PAPER_CORPUS)" $(if $(COMMIT),--commit)
 
 unit: install
-	$(PY) -m pytest tests -q
+	$(PY) -m pytest tests -q -n 2
 
 nbval: install
 	$(PY) -m pytest --nbval --nbval-current-env notebooks -q
 
 test: install
-	$(PY) -m pytest tests -q
+	$(PY) -m pytest tests -q -n 2
 	$(PY) -m pytest --nbval --nbval-current-env notebooks -q
 
 clean:

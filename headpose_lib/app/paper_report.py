@@ -337,6 +337,10 @@ def scale_summary(res: dict, family: str, code_fp: str | None = None) -> str:
         older |= bool(mark)
         lines.append(f"{e['setup'] + mark:<14} {e['epochs']:>6} {t['mse']:>9.3f} [{t['mse_ci'][0]:.3f}, {t['mse_ci'][1]:.3f}]"
                      f" {t['over_mean_pose']:>12.2f} {t.get('over_floor', float('nan')):>8.2f}")
+        if "mean_of_samples" in t:  # one sample is a draw; the mean of the samples is the prediction under MSE
+            ms = t["mean_of_samples"]
+            lines.append(f"{'  mean of ' + str(ms['n_samples']):<14} {'':>6} {ms['mse']:>9.3f} [{ms['mse_ci'][0]:.3f}, "
+                         f"{ms['mse_ci'][1]:.3f}] {ms['over_mean_pose']:>12.2f} {ms.get('over_floor', float('nan')):>8.2f}")
     if older:
         lines.append("* trained by earlier training code (commit in results.json): `make paper` trains it again")
     table = family_table(res, family)
