@@ -13,10 +13,9 @@ the current evaluation code (which the code fingerprint leaves out: changing it 
 
 After the paper's eleven come our two sequence CVAEs (notebook 07, our addition: a latent per segment of
 frames with an AR(1) prior, on top of the combined BLSTM of the same setup), then the ten causal models of
-notebook 09 (also ours, not the paper's): a
-unidirectional LSTM per role with a look-ahead of L = 0, 3, 6, 15 and 30 frames, on the single-actor setups
-whose offline BLSTMs they are compared with. Their code fingerprint adds the causal modules, so changing
-those retrains only them; so does our CVAE's, which adds its modules.
+notebook 09 (also ours): a unidirectional LSTM per role with a look-ahead of L = 0, 3, 6, 15 and 30 frames,
+on the single-actor setups whose offline BLSTMs they are compared with. Each of our families' code
+fingerprints adds its own modules, so changing those retrains only its models.
 """
 
 from __future__ import annotations
