@@ -8,7 +8,8 @@ HEADPOSE_CORPUS ?= data/synthetic
 PROFILE ?= quick
 SEED ?= 0
 export HEADPOSE_CORPUS
-# keep the two cores for the work itself: no oversubscription by BLAS or torch threads
+# keep the two cores for the work itself: no oversubscription by BLAS or torch threads (the unit tests run
+# in two processes of one thread each)
 export OMP_NUM_THREADS ?= 2
 
 .PHONY: install corpus lab notebooks paper test unit nbval clean
@@ -46,13 +47,13 @@ paper: install
 	$(VENV)/bin/headpose paper --corpus "$(PAPER_CORPUS)" $(if $(COMMIT),--commit)
 
 unit: install
-	$(PY) -m pytest tests -q -n 2
+	OMP_NUM_THREADS=1 $(PY) -m pytest tests -q -n 2
 
 nbval: install
 	$(PY) -m pytest --nbval --nbval-current-env notebooks -q
 
 test: install
-	$(PY) -m pytest tests -q -n 2
+	OMP_NUM_THREADS=1 $(PY) -m pytest tests -q -n 2
 	$(PY) -m pytest --nbval --nbval-current-env notebooks -q
 
 clean:
