@@ -171,7 +171,8 @@ def summary_with_intervals(root, prepared, store, split, paths: dict, cfg) -> di
     for role, groups in scoring.ROLE_GROUPS.items():
         floor = scoring.mse_floor(ts, groups)
         preds, mm = scoring.role_predictions(rows_from, ts, groups)
-        rows = scoring.score_rows(preds, mm, ts, floor, groups)
+        memo = {}  # each utterance's figures, computed once for all the draws (`scoring._per_utterance`)
+        rows = scoring.score_rows(preds, mm, ts, floor, groups, memo=memo)
         r = np.random.default_rng(cfg.seed)
         draws = []
         for _ in range(cfg.n_boot):  # the test utterances drawn with replacement, every row's predictions kept
@@ -182,7 +183,7 @@ def summary_with_intervals(root, prepared, store, split, paths: dict, cfg) -> di
                                   ts.std_deg)
             take = lambda p: {g: [p[g][i] for i in ix] for g, ix in pick.items() if g in p}  # noqa: E731
             draws.append(scoring.score_rows({n: take(p) for n, p in preds.items()}, {n: take(m) for n, m in mm.items()},
-                                            sub, floor, groups))
+                                            sub, floor, groups, memo=memo))
         result[role] = {}
         for name, row in rows.items():
             result[role][name] = {}

@@ -55,9 +55,13 @@ def median_abs_extrema(per_utt: np.ndarray, kind: int) -> np.ndarray:
 
 def table1(groups: Mapping[str, Sequence[np.ndarray]]) -> dict:
     """Table 1 in the layout of tables.json: {group: {"delta1": [x, y, z], "delta2": [x, y, z]}}; NaN without data."""
+    return table_from_stats({name: stats_table(tracks) for name, tracks in groups.items()})
+
+
+def table_from_stats(per_group: Mapping[str, np.ndarray]) -> dict:
+    """Table 1 from each group's per-utterance statistics (n, kind, stat, axis), as `stats_table` gives them."""
     out = {}
-    for name, tracks in groups.items():
-        per = stats_table(tracks)
+    for name, per in per_group.items():
         if not len(per):
             out[name] = {"delta1": [float("nan")] * 3, "delta2": [float("nan")] * 3}
             continue

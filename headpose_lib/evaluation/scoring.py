@@ -264,13 +264,14 @@ def nearest_neighbour_predictor(prepared, store, train: list[Utterance], win: in
         if not descs:
             return None
         descs, motions = np.concatenate(descs), np.concatenate(motions)  # (N, 160), (N, win, 3)
+        norms = (descs ** 2).sum(1)  # (N,) for |d - e|^2 = |d|^2 - 2 d.e + |e|^2
         hann = np.hanning(win + 2)[1:-1][:, None]  # (win, 1) overlap-add weights, never 0
 
         def predict(u, features, speaker_track):
             T = len(features)
             starts = starts_of(T)
             d = _descriptors(features, starts, win)  # (W, 160)
-            best = np.argmin(((d[:, None] - descs[None]) ** 2).sum(-1), 1)  # (W,) nearest training window
+            best = np.argmin(norms[None] - 2 * d @ descs.T, 1)  # (W,) nearest training window (|d|^2 is the same for all)
             acc, wsum = np.zeros((max(T, win), 3)), np.zeros((max(T, win), 1))
             for s, b in zip(starts, best):
                 acc[s:s + win] += hann * motions[b]
@@ -402,11 +403,41 @@ def _pooled_mse(preds: dict[str, list[np.ndarray]], test: TestSet, groups) -> fl
     return float(np.mean(np.concatenate([(p[0] - t) ** 2 for g in groups for p, t in zip(preds[g], test.true[g])])))
 
 
+def _per_utterance(memo: dict | None, kind: str, track: np.ndarray, u: Utterance, f):
+    """f() of one utterance's track, kept in memo by (kind, the track array's identity, utterance)."""
+    # the bootstrap of the summary scores the same arrays again in other mixes of utterances: memo keeps each
+    # utterance's figure, which only depends on its arrays; its arrays stay alive as long as memo is used
+    if memo is None:
+        return f()
+    key = (kind, id(track), u.utt_id)
+    if key not in memo:
+        memo[key] = f()
+    return memo[key]
+
+
+def _table1(preds: dict[str, list[np.ndarray]], test: TestSet, memo: dict | None) -> dict:
+    """Table 1 of sample 0 of each prediction (S, T, 3) or of each track (T, 3), by group."""
+    def per(g):
+        return np.stack([_per_utterance(memo, "stats", p, u, lambda p=p: stats.utterance_stats(p[0] if p.ndim == 3 else p))
+                         for p, u in zip(preds[g], test.utts[g])]) if preds[g] else stats.stats_table([])
+    return stats.table_from_stats({g: per(g) for g in preds})
+
+
+def _coupling(nods: dict[str, list[np.ndarray]], test: TestSet, groups, memo: dict | None) -> float:
+    """`coupling.mean_coupling` of the nods (x of sample 0, or of a track) of the groups' utterances."""
+    per = [_per_utterance(memo, "coupling", p, u, lambda p=p, u=u: coupling.mean_coupling(
+        [(p[0] if p.ndim == 3 else p)[:, 0]], [test.features[u.utt_id]])) for g in groups for p, u in zip(nods[g], test.utts[g])]
+    per = [c for c in per if not np.isnan(c)]  # utterances without a cue, as mean_coupling leaves them out
+    return float(np.mean(per)) if per else float("nan")
+
+
 def score(preds: dict[str, list[np.ndarray]], test: TestSet, floor: float | None, corpus_table: dict | None = None,
-          mismatched_preds: dict[str, list[np.ndarray]] | None = None, dtw_step: int = 3, band: float = 20) -> dict:
+          mismatched_preds: dict[str, list[np.ndarray]] | None = None, dtw_step: int = 3, band: float = 20,
+          memo: dict | None = None) -> dict:
     """The metric columns of one row over the groups it has predictions for (normalised units unless named)."""
     # corpus_table: the Table 1 "stats |log|" reads the delta statistics against, by default that of the same
-    # recorded test utterances (`recorded_table1`); mismatched_preds: the same row driven by other utterances' input
+    # recorded test utterances (`recorded_table1`); mismatched_preds: the same row driven by other utterances' input;
+    # memo: a dict kept across calls on the same arrays (`_per_utterance`), for the bootstrap
     gs = list(preds)
     first = [p[0] for g in gs for p in preds[g]]  # sample 0 of every utterance, (T, 3) each
     true = [t for g in gs for t in test.true[g]]
@@ -421,8 +452,8 @@ def score(preds: dict[str, list[np.ndarray]], test: TestSet, floor: float | None
     h = metrics.motion_hellinger(first, true, FPS)
     row.update({"H speed": h["speed"], "H accel": h["acceleration"]})
     row["speed deg/s"] = float(np.mean([np.linalg.norm(metrics.velocity(p * test.std_deg), axis=1).mean() for p in first]))
-    reference = recorded_table1(test, gs) if corpus_table is None else corpus_table
-    ours = stats.table1({g: [p[0] for p in preds[g]] for g in gs})
+    reference = _table1({g: test.true[g] for g in gs}, test, memo) if corpus_table is None else corpus_table
+    ours = _table1(preds, test, memo)
     ratio = np.array([[np.array(ours[g][d]) / np.array(reference[g][d]) for d in ("delta1", "delta2")] for g in gs])
     with np.errstate(divide="ignore"):
         row["stats |log|"] = float(np.abs(np.log(ratio)).mean())  # inf for a still prediction (no deltas at all)
@@ -436,10 +467,9 @@ def score(preds: dict[str, list[np.ndarray]], test: TestSet, floor: float | None
         row["spread / true"] = float(np.mean(spreads))
     listeners = [g for g in gs if g.startswith("listener")]
     if listeners:  # the nod (x) against the speaker's cues (coupling.pause_falls), read beside the recorded listener's
-        feats = [test.features[u.utt_id] for g in listeners for u in test.utts[g]]
-        row["coupling"] = coupling.mean_coupling([p[0][:, 0] for g in listeners for p in preds[g]], feats)
+        row["coupling"] = _coupling(preds, test, listeners, memo)
         if all(g in mm for g in listeners):
-            row["mismatched"] = coupling.mean_coupling([p[0][:, 0] for g in listeners for p in mismatched_preds[g]], feats)
+            row["mismatched"] = _coupling(mismatched_preds, test, listeners, memo)
     return row
 
 
@@ -509,15 +539,15 @@ def role_predictions(rows_from: dict, test: TestSet, groups) -> tuple[dict, dict
     return preds, mm
 
 
-def score_rows(preds: dict, mm: dict, test: TestSet, floor: float | None, groups, corpus_table: dict | None = None) -> dict:
+def score_rows(preds: dict, mm: dict, test: TestSet, floor: float | None, groups, corpus_table: dict | None = None,
+               memo: dict | None = None) -> dict:
     """row -> metric for one role's predictions (`role_predictions`), the recorded listener's coupling beside them."""
-    rows = {name: score(p, test, floor, corpus_table, mm.get(name)) for name, p in preds.items()}
+    rows = {name: score(p, test, floor, corpus_table, mm.get(name), memo=memo) for name, p in preds.items()}
     if "true alternative" in rows:
         rows["true alternative"].pop("spread / true", None)  # one draw against the others: not a diversity measure
     listeners = [g for g in groups if g.startswith("listener") and test.utts[g]]
     if listeners:  # the recorded listener's own coupling to its speaker's cues: what "as true" means
-        rows["recorded"] = {"coupling": coupling.mean_coupling(
-            [t[:, 0] for g in listeners for t in test.true[g]], [test.features[u.utt_id] for g in listeners for u in test.utts[g]])}
+        rows["recorded"] = {"coupling": _coupling(test.true, test, listeners, memo)}
     return relative_fd(rows)
 
 

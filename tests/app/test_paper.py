@@ -147,7 +147,7 @@ COMMITTED = paper.RESULTS / "results.json"
 @pytest.mark.skipif(not COMMITTED.is_file(), reason="no committed paper-scale results yet")
 def test_committed_results_match_the_format_and_their_models_predict():
     res = paper.load_results()
-    assert set(res["models"]) <= {f"{f}/{s}" for f, s in paper.MODELS + paper.LIVE}
+    assert set(res["models"]) <= {f"{f}/{s}" for f, s in paper.MODELS + paper.OURS + paper.LIVE}
     for key, e in res["models"].items():
         assert {"settings", "commit", "corpus_fingerprint", "code_fingerprint", "wall_s", "test"} <= set(e)
         path = paper.RESULTS / e["checkpoint"]

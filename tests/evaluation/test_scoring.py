@@ -220,3 +220,25 @@ def test_winners_follow_each_metric_direction():
     assert w["coupling"] == "b"  # nearest the recorded listener's, not the highest (a over-couples)
     assert not set(ev.REFERENCE_ROWS) & set(w.values())
     assert "coupling" not in ev.winners({k: v for k, v in rows.items() if k != "recorded"})  # no truth, no winner
+
+
+def test_a_memo_shared_by_bootstrap_draws_changes_no_figure():
+    rng = np.random.default_rng(8)
+    test = _fake_test(rng, T=300)
+    near = lambda g: lambda u, f, sp: test.true[g][test.utts[g].index(u)][None] + rng.normal(0, 0.1, (1, 300, 3))
+    for role, groups in ev.ROLE_GROUPS.items():
+        preds, mm = ev.role_predictions({"near": near}, test, groups)
+        floor, memo = ev.mse_floor(test, groups), {}
+        assert ev.score_rows(preds, mm, test, floor, groups, memo=memo) == ev.score_rows(preds, mm, test, floor, groups)
+        assert any(k[0] == "stats" for k in memo) and (role == "speaker" or any(k[0] == "coupling" for k in memo))
+        pick = [1, 1, 3, 0]  # one draw of the utterances with replacement, as summary_with_intervals draws them
+        sub = ev.TestSet({g: [test.utts[g][i] for i in pick] for g in groups}, {g: [test.true[g][i] for i in pick] for g in groups},
+                         {g: [test.speaker[g][i] for i in pick] for g in groups}, test.features, None, test.std_deg)
+        take = lambda p: {g: [p[g][i] for i in pick] for g in p}  # noqa: E731
+        drawn = {n: take(p) for n, p in preds.items() if n == "near"}
+        fresh = ev.score_rows(drawn, {"near": take(mm["near"])}, sub, floor, groups)
+        assert ev.score_rows(drawn, {"near": take(mm["near"])}, sub, floor, groups, memo=memo) == fresh
+        # negative control: the draw reads the memo, so a memo that swaps two utterances' figures changes it
+        a, b = [k for k in memo if k[0] == "stats" and k[2] in (test.utts[groups[0]][1].utt_id, test.utts[groups[0]][3].utt_id)][:2]
+        wrong = {**memo, a: memo[b], b: memo[a]}
+        assert ev.score_rows(drawn, {"near": take(mm["near"])}, sub, floor, groups, memo=wrong) != fresh
