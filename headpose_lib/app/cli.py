@@ -43,7 +43,11 @@ def _predict(args) -> None:
     t0 = time.perf_counter()
     model = args.model or (f"paper:sequence_cvae/{args.role}_AB" if args.samples > 1 else f"paper:{args.role}_AB")
     if model.startswith("paper:"):  # a shipped model of results/paper/ by its short name
-        from headpose_lib.app.paper import resolve_model
+        from headpose_lib.app.paper import RESULTS, model_path, resolve_model
+        if args.model is None and args.samples > 1 and not model_path(RESULTS, "sequence_cvae", f"{args.role}_AB").is_file():
+            model = f"paper:cvae/{args.role}_AB"  # our CVAE of this role not shipped yet (`make paper` trains it)
+            print(f"note: paper:sequence_cvae/{args.role}_AB is not shipped yet; sampling the paper's CVAE, {model}",
+                  file=sys.stderr)
         model = resolve_model(model, lookahead=args.lookahead)
     written, rot = predict_file(args.speech, from_cwd(model), args.role, args.out, args.samples, args.seed,
                                 parse_channel(args.channel), args.prior, progress=not args.quiet, lookahead=args.lookahead)

@@ -121,7 +121,7 @@ def test_short_model_names(toy_run, tmp_path):
         paper.resolve_model("paper:speaker_A", out, lookahead=6)
 
 
-def test_predict_takes_a_short_name(toy_run, tmp_path, monkeypatch):
+def test_predict_takes_a_short_name(toy_run, tmp_path, monkeypatch, capsys):
     corpus, out, res = toy_run
     monkeypatch.setattr(paper, "RESULTS", out)
     wav = next((corpus / "sessions").iterdir()) / "audio_A.wav"
@@ -139,6 +139,13 @@ def test_predict_takes_a_short_name(toy_run, tmp_path, monkeypatch):
     assert not np.allclose(picked["default"], picked["paper"])
     assert main(["predict", str(wav), "--role", "speaker", "--out", str(tmp_path / "one.npz"), "--quiet"]) == 0
     np.testing.assert_array_equal(read_motion_samples(tmp_path / "one.npz"), read_motion_samples(tmp_path / "head.npz"))
+    # our CVAE of a role not shipped yet: the default samples the paper's CVAE instead, and says so
+    monkeypatch.setattr(paper, "RESULTS", tmp_path / "partial")
+    shutil.copytree(out, tmp_path / "partial")
+    (tmp_path / "partial" / "models" / "sequence_cvae-listener_AB.pt").unlink()
+    assert main(["predict", str(wav), "--role", "listener", "--samples", "2", "--out", str(tmp_path / "fb.npz"), "--quiet"]) == 0
+    assert "not shipped yet" in capsys.readouterr().err
+    np.testing.assert_array_equal(read_motion_samples(tmp_path / "fb.npz"), picked["paper"])
 
 
 COMMITTED = paper.RESULTS / "results.json"
