@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import zlib
 from dataclasses import dataclass
+from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -42,6 +43,7 @@ import torch
 
 from headpose_lib.core.conventions import FPS
 from headpose_lib.core.errors import HeadposeError
+from headpose_lib.core.paths import corpus_dir
 from headpose_lib.core.seeding import rng
 from headpose_lib.corpus import stats
 from headpose_lib.corpus.load import Utterance
@@ -51,7 +53,7 @@ from headpose_lib.evaluation.recombination import paper_hop
 from headpose_lib.models import blstm, cvae, prior_motion, sequence_cvae
 from headpose_lib.models.registry import setup_utterances
 from headpose_lib.models.windows import WindowConfig, predict_utterance
-from headpose_lib.training import cache
+from headpose_lib.training import cache, parallel
 from headpose_lib.training.protocol import TrainConfig
 from headpose_lib.training.sequence_cvae import ensure_sequence_cvae as ensure_ours
 
@@ -97,8 +99,8 @@ class Sizes:
     segment: int = 4  # frames per latent of our sequence CVAE
 
 
-def ensure_models(corpus, sz: Sizes, progress: bool = True) -> dict[str, dict]:
-    """The trained models of each family by setup, with their window configurations."""
+def _configs(sz: Sizes):
+    """The protocol, windows and model configurations of the notebooks' sizes."""
     tcfg = TrainConfig(patience=sz.patience, max_epochs=sz.max_epochs, seed=sz.seed)
     w = WindowConfig(n_steps=sz.n_steps, span_k=sz.span_k, hop=sz.train_hop)
     w1 = WindowConfig(n_steps=sz.n_steps, span_k=1, hop=sz.train_hop)
@@ -107,14 +109,44 @@ def ensure_models(corpus, sz: Sizes, progress: bool = True) -> dict[str, dict]:
                                          n_prior=sz.n_prior)
     cm = cvae.CVAEConfig(n_latent=sz.n_latent, n_hidden=sz.n_hidden, n_layers=sz.n_layers,
                          n_encoder_hidden=sz.n_encoder_hidden, span_k=sz.span_k)
+    return tcfg, w, w1, bm, pmc, cm
+
+
+def ensure_cvae(corpus, setup: str, sz: Sizes, progress: bool = True):
+    """The paper's CVAE of a setup at the notebooks' sizes, from the checkpoint cache or trained there first."""
+    tcfg, w, _, _, _, cm = _configs(sz)
+    return cache.ensure_cvae(corpus, setup, w, cm, tcfg, sz.batch_size, sz.beta, progress)
+
+
+def ensure_sequence_cvae(corpus, setup: str, sz: Sizes, progress: bool = True):
+    """Our sequence CVAE of a setup on the combined BLSTM of the same sizes, each trained first if need be."""
+    tcfg, w, _, bm, _, _ = _configs(sz)
+    mean = cache.ensure_blstm(corpus, setup, w, bm, tcfg, sz.batch_size, progress)
+    return ensure_ours(corpus, setup, w, sequence_config(sz), tcfg, sz.batch_size, sz.beta, mean, progress)
+
+
+def ensure_models(corpus, sz: Sizes, progress: bool = True) -> dict[str, dict]:
+    """The trained models of each family by setup, with their window configurations.
+
+    The two CVAE families train in worker processes on one thread each, two at a time on two cores
+    (`parallel.ensure_all`; notebook 07 trains the paper's the same way), after the BLSTMs their mean paths use.
+    """
+    tcfg, w, w1, bm, pmc, cm = _configs(sz)
     out = {"BLSTM": {}, "prior motion": {}, "CVAE": {}, "CVAE (ours)": {}, "window": w}
     make = {"BLSTM": lambda s: cache.ensure_blstm(corpus, s, w, bm, tcfg, sz.batch_size, progress),
             "prior motion": lambda s: cache.ensure_prior_motion(corpus, s, w1, pmc, tcfg, sz.batch_size, progress),
-            "CVAE": lambda s: cache.ensure_cvae(corpus, s, w, cm, tcfg, sz.batch_size, sz.beta, progress),
-            "CVAE (ours)": lambda s: ensure_ours(corpus, s, w, sequence_config(sz), tcfg, sz.batch_size, sz.beta,
-                                                 cache.ensure_blstm(corpus, s, w, bm, tcfg, sz.batch_size, progress),
-                                                 progress)}
+            "CVAE": lambda s: ensure_cvae(corpus, s, sz, progress),
+            "CVAE (ours)": lambda s: ensure_sequence_cvae(corpus, s, sz, progress)}
+    in_workers = {"CVAE": ensure_cvae, "CVAE (ours)": ensure_sequence_cvae}
     for family, ensure in make.items():
+        if family == "CVAE":  # both CVAE families at once, each setup in its own one-thread process, after the
+            for s in sorted(set(TABLE_SETUPS["CVAE (ours)"].values())):  # mean paths, trained here as notebook 05 does
+                try:
+                    cache.ensure_blstm(corpus, s, w, bm, tcfg, sz.batch_size, progress)
+                except NoData:
+                    pass  # said below, by our CVAE's own call
+            parallel.ensure_all([partial(in_workers[f], str(corpus_dir(corpus)), s, sz, False) for f in in_workers
+                                 for s in sorted(set(TABLE_SETUPS[f].values()))])
         for s in sorted(set(TABLE_SETUPS[family].values())):
             try:
                 out[family][s] = ensure(s)[0]

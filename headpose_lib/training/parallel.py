@@ -1,0 +1,65 @@
+"""Several models trained at once, each in its own process on one thread: the notebooks' CVAEs on two cores.
+
+At the notebooks' sizes a second torch thread buys a training run almost nothing (notebook 07's CVAE of
+speaker_AB: 44.2 s on one thread, 43.8 s on two), while a second run beside it gets the other core. So
+`ensure_all` gives each job its own process with one thread, `workers` at a time. A job is a picklable call
+that trains a model into the checkpoint cache (or finds it there), such as
+`functools.partial(cache.ensure_cvae, corpus, setup, ...)`; afterwards the caller makes the same call in its
+own process, which loads the checkpoint. A job always runs on one thread, whatever `workers` is, so its
+weights do not depend on how many ran beside it.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+from typing import Callable
+
+from headpose_lib.core.errors import HeadposeError
+from headpose_lib.corpus.splits import NoData
+
+
+def default_workers() -> int:
+    """As many workers as the cores this process may use."""
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+
+
+def _one_thread() -> None:
+    """Worker start-up: one torch thread (and one BLAS thread) per process."""
+    os.environ["OMP_NUM_THREADS"] = "1"
+    import torch
+    torch.set_num_threads(1)
+
+
+def _run(job: Callable) -> tuple[str, str | None, str] | None:
+    """Run one job in a worker: None, or what went wrong as (kind, path, problem), which pickles as plain data."""
+    try:
+        job()
+    except HeadposeError as e:
+        return ("no data" if isinstance(e, NoData) else "error", e.path, e.problem)
+    return None
+
+
+def ensure_all(jobs: list[Callable], workers: int | None = None) -> list[str | None]:
+    """Run every job (training into the checkpoint cache), `workers` at once, each on one thread.
+
+    Returns per job None, or the problem of a setup without data (no error here: the caller's own call says
+    so); any other bad input is raised as the worker met it.
+    """
+    if not jobs:
+        return []
+    workers = min(len(jobs), workers or default_workers())
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process that already runs torch threads
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_one_thread) as pool:
+        futures = [pool.submit(_run, job) for job in jobs]
+        notes = []
+        for job, f in zip(jobs, futures):
+            try:
+                out = f.result()
+            except Exception as e:  # a worker that died (memory, a signal) or a bug: say which job
+                raise HeadposeError(None, f"training in a worker process failed ({job}): {e!r}") from e
+            if out is not None and out[0] == "error":
+                raise HeadposeError(out[1], out[2])
+            notes.append(None if out is None else out[2])
+    return notes

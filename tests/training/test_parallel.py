@@ -1,0 +1,65 @@
+"""Training in worker processes: one thread each, the same weights as a one-thread run here, errors brought back."""
+
+import os
+from functools import partial
+
+import pytest
+import torch
+
+from headpose_lib.core.errors import HeadposeError
+from headpose_lib.corpus.splits import NoData
+from headpose_lib.models import cvae
+from headpose_lib.models.windows import WindowConfig
+from headpose_lib.training import cache, parallel
+from headpose_lib.training.protocol import TrainConfig
+
+CFG = cvae.CVAEConfig(n_hidden=8, n_layers=1, n_encoder_hidden=8, span_k=5)
+WCFG = WindowConfig(n_steps=32, span_k=5, hop=16)
+
+
+def record_threads(path):
+    """A job: write this process's id and torch thread count."""
+    path.write_text(f"{os.getpid()} {torch.get_num_threads()}")
+
+
+def fail(kind):
+    """A job that meets bad input (or a setup without data, or a bug)."""
+    if kind == "no data":
+        raise NoData("some/corpus", "setup speaker_AB has no train utterances")
+    if kind == "bad":
+        raise HeadposeError("some/file.wav", "sample rate 8000, expected 16000")
+    raise RuntimeError("a bug")
+
+
+def test_each_job_runs_in_its_own_process_on_one_thread(tmp_path):
+    paths = [tmp_path / f"{i}.txt" for i in range(3)]
+    assert parallel.ensure_all([partial(record_threads, p) for p in paths], workers=2) == [None] * 3
+    seen = [p.read_text().split() for p in paths]
+    assert all(threads == "1" for _, threads in seen)
+    assert all(int(pid) != os.getpid() for pid, _ in seen)
+
+
+def test_errors_come_back_with_their_file_and_problem():
+    assert parallel.ensure_all([partial(fail, "no data")], workers=1) == ["setup speaker_AB has no train utterances"]
+    with pytest.raises(HeadposeError, match=r"^some/file.wav: sample rate 8000") as e:
+        parallel.ensure_all([partial(fail, "bad")], workers=1)
+    assert e.value.path == "some/file.wav"
+    with pytest.raises(HeadposeError, match="worker process failed.*a bug"):
+        parallel.ensure_all([partial(fail, "bug")], workers=1)
+    assert parallel.ensure_all([]) == []
+
+
+def test_a_model_trained_in_a_worker_is_the_one_trained_here_on_one_thread(tiny_corpus, corpus_copy):
+    tcfg = TrainConfig(max_epochs=2, seed=4)
+    job = partial(cache.ensure_cvae, str(corpus_copy), "speaker_AB", WCFG, CFG, tcfg, 64, 1.0, False)
+    parallel.ensure_all([job], workers=1)
+    trained_there, ck = job()  # found in the cache, not trained again
+    assert len(ck["history"]) == 2
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        here, _ = cache.ensure_cvae(tiny_corpus, "speaker_AB", WCFG, CFG, tcfg, 64, 1.0, False)
+    finally:
+        torch.set_num_threads(threads)
+    for (name, a), b in zip(trained_there.state_dict().items(), here.state_dict().values()):
+        assert torch.equal(a, b), name
