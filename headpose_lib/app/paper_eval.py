@@ -50,6 +50,16 @@ def alternatives(corpus, prepared, test, group: str, k: int) -> list[np.ndarray]
     return _ALTS[key]
 
 
+def parity_blind(corpus, prepared, test, group: str, k: int) -> list[np.ndarray]:
+    """`truth.parity_blind` draws (k, T, 3) of each test utterance of a speaker group (the yaw bob's side averaged out)."""
+    key = (str(corpus.root), group, k, "parity blind")
+    if key not in _ALTS:
+        drawn = dict(zip([u.utt_id for u in test], alternatives(corpus, prepared, test, group, k)))
+        by_id = truth.parity_blind(corpus, prepared, test, group.split("_")[0], k, drawn)
+        _ALTS[key] = [by_id[u.utt_id] for u in test]
+    return _ALTS[key]
+
+
 def predict(family: str, model, ckpt: dict, prepared, u, features: np.ndarray, n_samples: int, seed: int,
             removed) -> np.ndarray:
     """Predictions (S, T, 3) of one test utterance: S = 1 but for the CVAEs' samples."""
@@ -74,7 +84,7 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
     removed = prior_motion.removed_frames(prepared)
     train = split.of("train")
     out = {"groups": {}}
-    sq = {"model": [], "mean pose": [], "floor": [], "mean of samples": []}
+    sq = {"model": [], "mean pose": [], "floor": [], "mean of samples": [], "blind floor": []}
     frames = []
     for g in groups_of(setup):
         test = [u for u in setup_utterances(split.of("test"), g) if prepared.usable(u, role)]
@@ -87,6 +97,7 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
         preds = [predict(family, model, ckpt, prepared, u, store.utterance(u), cfg.n_samples, cfg.seed, removed)
                  for u in test]
         alts = alternatives(corpus, prepared, test, g, cfg.n_alternatives) if corpus.synthetic else None
+        blind = parity_blind(corpus, prepared, test, g, cfg.n_alternatives) if alts and role == "speaker" else None
         k = cfg.n_alternatives
         first = len(frames)
         for p, t, i in zip(preds, true, range(len(test))):
@@ -96,12 +107,16 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
             sq["mean pose"].append(((mean - t) ** 2).sum())
             if alts is not None:
                 sq["floor"].append(((alts[i].mean(0) - t) ** 2).sum() * k / (k + 1))
+            if blind is not None:  # the recorded track is no draw of these: take their mean's own noise out
+                sq["blind floor"].append(((blind[i].mean(0) - t) ** 2).sum() - blind[i].var(0, ddof=1).sum() / k)
             frames.append(t.size)
         n_g = sum(frames[first:])
         out["groups"][g] = {"n_test": len(test), "table": stats.table1({g: [p[0] for p in preds]})[g],
                             "mse": float(sum(sq["model"][first:]) / n_g),
                             "mean_pose_mse": float(sum(sq["mean pose"][first:]) / n_g),
                             "floor_mse": float(sum(sq["floor"][first:]) / n_g) if alts is not None else None,
+                            "floor_blind_to_bob_side_mse": float(sum(sq["blind floor"][first:]) / n_g)
+                            if blind is not None else None,
                             "speed_deg_s": float(np.mean([np.linalg.norm(metrics.velocity(p[0] * prepared.std), axis=1).mean()
                                                           for p in preds]))}
         if family in ("cvae", "sequence_cvae") and alts is not None:
@@ -123,6 +138,11 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
         out["floor_mse"] = float(f.sum() / n.sum())
         out["over_floor"] = float(m.sum() / f.sum())
         out["over_floor_ci"] = metrics.bootstrap_ratio(m, f, cfg.n_boot)
+    if sq["blind floor"] and len(sq["blind floor"]) == len(m):  # a speaker model: the floor blind to the bob's side
+        b = np.asarray(sq["blind floor"])
+        out["floor_blind_to_bob_side_mse"] = float(b.sum() / n.sum())
+        out["over_floor_blind_to_bob_side"] = float(m.sum() / b.sum())
+        out["over_floor_blind_to_bob_side_ci"] = metrics.bootstrap_ratio(m, b, cfg.n_boot)
     if sq["mean of samples"]:  # the same figures for the mean of the samples
         ms = np.asarray(sq["mean of samples"])
         out["mean_of_samples"] = {"n_samples": cfg.n_samples, "mse": float(ms.sum() / n.sum()),
@@ -139,7 +159,7 @@ def recorded_tables(root, prepared, split, k: int) -> dict:
     """Table 1 of the whole corpus, of the recorded test utterances, and of the conditional mean on them."""
     corpus = load_corpus(root)
     out = {"corpus": stats.table1(prepared.groups(norm="global")), "test_recorded": {}, "test_conditional_mean": {},
-           "test_true_alternative": {}, "n_test": {}}
+           "test_conditional_mean_blind_to_bob_side": {}, "test_true_alternative": {}, "n_test": {}}
     for g in stats.GROUPS:
         role = g.split("_")[0]
         test = [u for u in setup_utterances(split.of("test"), g) if prepared.usable(u, role)]
@@ -151,6 +171,8 @@ def recorded_tables(root, prepared, split, k: int) -> dict:
             alts = alternatives(corpus, prepared, test, g, k)
             out["test_conditional_mean"].update(stats.table1({g: [a.mean(0) for a in alts]}))
             out["test_true_alternative"].update(stats.table1({g: [a[0] for a in alts]}))
+            blind = parity_blind(corpus, prepared, test, g, k) if role == "speaker" else alts
+            out["test_conditional_mean_blind_to_bob_side"].update(stats.table1({g: [a.mean(0) for a in blind]}))
     return out
 
 

@@ -82,12 +82,15 @@ def claims(res: dict) -> list[tuple[str, str, str]]:
         ok, figs = beats(listeners)
         out.append(("The listener's head motion is predicted from the speaker's speech (abstract): every listener model "
                     "beats the mean pose", verdict_of(ok), figs + " (MSE / mean pose)"))
-    sb = [k for k in ("blstm/speaker_A", "blstm/speaker_B") if k in m and "over_floor" in m[k]["test"]]
-    if sb:
-        out.append(("Speaker BLSTM test MSE at most 1.1 times the best achievable (our goal)",
-                    verdict_of(all(m[k]["test"]["over_floor"] <= 1.1 for k in sb)),
-                    ", ".join(f"{k} {m[k]['test']['over_floor']:.2f} [{m[k]['test']['over_floor_ci'][0]:.2f}, "
-                              f"{m[k]['test']['over_floor_ci'][1]:.2f}]" for k in sb) + " (MSE / floor)"))
+    blind_claim = (" by a predictor blind to the side of the speaking yaw bob, which alternates syllable by syllable "
+                   "from the utterance's start and which no 129-frame window can count (our diagnosis of the goal above)")
+    for over, claim in (("over_floor", ""), ("over_floor_blind_to_bob_side", blind_claim)):
+        sb = [k for k in ("blstm/speaker_A", "blstm/speaker_B") if k in m and over in m[k]["test"]]
+        if sb:
+            out.append((f"Speaker BLSTM test MSE at most 1.1 times the best achievable{claim or ' (our goal)'}",
+                        verdict_of(all(m[k]["test"][over] <= 1.1 for k in sb)),
+                        ", ".join(f"{k} {m[k]['test'][over]:.2f} [{m[k]['test'][over + '_ci'][0]:.2f}, "
+                                  f"{m[k]['test'][over + '_ci'][1]:.2f}]" for k in sb) + " (MSE / floor)"))
     if all(k in m for k in ("blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB")) and all(
             "mse" in m[f"blstm/{s}"]["test"]["groups"].get(s, {}) and "mse" in m["blstm/speaker_AB"]["test"]["groups"].get(s, {})
             for s in ("speaker_A", "speaker_B")):
@@ -96,12 +99,14 @@ def claims(res: dict) -> list[tuple[str, str, str]]:
         out.append(("A BLSTM works better for a single actor than for both (section 4.1)", verdict_of(single < comb),
                     f"summed MSE over speaker A and B test groups: single-actor models {single:.3f}, combined model {comb:.3f}"))
     blstm = family_table(res, "blstm")
-    if blstm and cond:
-        sp = stats.as_array(blstm)[:2] / stats.as_array(cond)[:2]  # (2 speaker groups, 2 deltas, 3 axes)
-        n_ok = int((np.abs(sp - 1) <= 0.25).sum())
-        out.append(("The speaker BLSTM's delta statistics are within 25% of the conditional mean's in at least 8 of "
-                    "12 speaker cells (our goal)", verdict_of(n_ok >= 8), f"{n_ok} of 12 cells; ratios "
-                    + ", ".join(f"{v:.2f}" for v in sp.ravel())))
+    blind = res.get("evaluation", {}).get("tables", {}).get("test_conditional_mean_blind_to_bob_side")
+    for mean, claim in ((cond, " (our goal)"), (blind, " blind to the yaw bob's side (our diagnosis of the goal above)")):
+        if blstm and mean:
+            sp = stats.as_array(blstm)[:2] / stats.as_array(mean)[:2]  # (2 speaker groups, 2 deltas, 3 axes)
+            n_ok = int((np.abs(sp - 1) <= 0.25).sum())
+            out.append((f"The speaker BLSTM's delta statistics are within 25% of the conditional mean's{claim} in at "
+                        "least 8 of 12 speaker cells", verdict_of(n_ok >= 8), f"{n_ok} of 12 cells; ratios "
+                        + ", ".join(f"{v:.2f}" for v in sp.ravel())))
     if ref:
         fams = {f: family_table(res, f) for f in TABLES}
         for f, t in fams.items():

@@ -121,8 +121,13 @@ def role_frames(script: Script, actor: int, n_frames: int) -> np.ndarray:
     return role
 
 
-def gesture_tracks(script: Script, actor: int, style: Style, n_frames: int, rng: np.random.Generator) -> Tracks:
-    """Gesture targets and micro-motion of `actor` (0 = A, 1 = B) for one session."""
+def gesture_tracks(script: Script, actor: int, style: Style, n_frames: int, rng: np.random.Generator,
+                   bob_phase: int = 0) -> Tracks:
+    """Gesture targets and micro-motion of `actor` (0 = A, 1 = B) for one session.
+
+    The yaw bob swings to one side on even syllables of an utterance and to the other on odd ones; bob_phase 1
+    swaps the sides (with the same random draws), which `truth.parity_blind` uses to average the side out.
+    """
     g = np.asarray(style.gesture_gain)  # (role, axis)
     m = np.asarray(style.micro_gain)
     tr = np.asarray(style.tremor_gain)
@@ -148,7 +153,7 @@ def gesture_tracks(script: Script, actor: int, style: Style, n_frames: int, rng:
                 # per-syllable bob with the syllable's energy (micro-motion)
                 _pulse(direct[:, 0], script.syl_vowel[s], 0.16, m[0, 0] * style.bob_deg * (0.5 + acc))
                 # the yaw bob swings left and right with the syllable rhythm
-                _pulse(direct[:, 1], script.syl_vowel[s], 0.16, m[0, 1] * style.bob_deg * (-1.0) ** n_syl * rng.lognormal(0.0, 0.3))
+                _pulse(direct[:, 1], script.syl_vowel[s], 0.16, m[0, 1] * style.bob_deg * (-1.0) ** (n_syl + bob_phase) * rng.lognormal(0.0, 0.3))
                 if acc <= 0:
                     continue
                 size = acc * (0.5 + a)
@@ -242,9 +247,10 @@ def soft_limit(angles: np.ndarray) -> np.ndarray:
     return LIMITS * np.tanh(angles / LIMITS)
 
 
-def draw_motion(script: Script, actor: int, style: Style, n_frames: int, rng: np.random.Generator) -> tuple[np.ndarray, Tracks]:
+def draw_motion(script: Script, actor: int, style: Style, n_frames: int, rng: np.random.Generator,
+                bob_phase: int = 0) -> tuple[np.ndarray, Tracks]:
     """True head rotation (n_frames, 3) in degrees of one actor for a session, and its gesture tracks."""
-    tracks = gesture_tracks(script, actor, style, n_frames, rng)
+    tracks = gesture_tracks(script, actor, style, n_frames, rng, bob_phase)
     slow = slow_components(script, actor, style, n_frames, rng)
     angles = head_dynamics(tracks.target + slow, style.f_natural, style.damping) + tracks.direct
     return soft_limit(angles), tracks

@@ -63,8 +63,11 @@ def true_pose(corpus: Corpus, session: str, actor: str) -> np.ndarray:
     return session_truth(corpus, session)[f"pose_{actor}"].astype(np.float64)
 
 
-def alternatives(corpus: Corpus, session: str, k: int, actor: str, first: int = 0) -> np.ndarray:
-    """K true alternative rotations (k, n_frames, 3) in degrees of `actor` for the session's same speech."""
+def alternatives(corpus: Corpus, session: str, k: int, actor: str, first: int = 0, bob_phase: int = 0) -> np.ndarray:
+    """K true alternative rotations (k, n_frames, 3) in degrees of `actor` for the session's same speech.
+
+    bob_phase 1 draws the same K with the speaking yaw bob's sides swapped (`motion.gesture_tracks`).
+    """
     info = generator_info(corpus)
     sc = script(corpus, session)
     st = styles(corpus)[ACTORS.index(actor)]
@@ -73,7 +76,7 @@ def alternatives(corpus: Corpus, session: str, k: int, actor: str, first: int = 
     out = np.empty((k, n_frames, 3))
     for j in range(k):
         r = rng(info["seed"], "alternative", s_index, first + j, ACTORS.index(actor))
-        out[j] = motion.draw_motion(sc, ACTORS.index(actor), st, n_frames, r)[0]
+        out[j] = motion.draw_motion(sc, ACTORS.index(actor), st, n_frames, r, bob_phase)[0]
     return out
 
 
@@ -154,19 +157,35 @@ def _frame_offset(prepared, actor: str) -> np.ndarray:
 
 
 def alternatives_by_utterance(corpus: Corpus, prepared, utterances: list[Utterance], role: str,
-                              k: int) -> dict[str, np.ndarray]:
+                              k: int, bob_phase: int = 0) -> dict[str, np.ndarray]:
     """utt_id -> K true alternatives (k, n_frames, 3), normalised, drawing each session and actor once."""
     from headpose_lib.core.rotation import euler_to_matrix, matrix_to_euler
     out, by_track = {}, {}
     for u in utterances:
         by_track.setdefault((u.session, u.speaker if role == "speaker" else u.listener), []).append(u)
     for (session, actor), utts in by_track.items():
-        alt = alternatives(corpus, session, k, actor)  # (k, n_frames, 3) degrees, template frame
+        alt = alternatives(corpus, session, k, actor, bob_phase=bob_phase)  # (k, n_frames, 3) degrees, template frame
         rec = matrix_to_euler(euler_to_matrix(alt) @ _frame_offset(prepared, actor).T)  # as preparation sees it
         rec = (rec - prepared.mean) / prepared.std
         for u in utts:
             out[u.utt_id] = rec[:, u.start_frame:u.end_frame]
     return out
+
+
+def parity_blind(corpus: Corpus, prepared, utterances: list[Utterance], role: str, k: int,
+                 drawn: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """utt_id -> K draws (k, n_frames, 3) normalised, each an alternative averaged with its bob's sides swapped.
+
+    The side the speaking yaw bob swings to alternates syllable by syllable from the start of the utterance.
+    The speech settles it, so the conditional mean holds the bob; but a predictor that reads a window of the
+    utterance (the paper's 129 frames) cannot count the syllables since its start, and for it the side is
+    a coin toss. The mean of these draws is the conditional mean without the side: the best such a
+    predictor can do. (A listener has no bob: its draws are the alternatives.) `drawn`: the K alternatives of
+    `alternatives_by_utterance`, where they are drawn already.
+    """
+    a = alternatives_by_utterance(corpus, prepared, utterances, role, k) if drawn is None else drawn
+    b = alternatives_by_utterance(corpus, prepared, utterances, role, k, bob_phase=1)
+    return {u: 0.5 * (a[u] + b[u]) for u in a}
 
 
 def prepared_alternatives(corpus: Corpus, prepared, utt: Utterance, role: str, k: int) -> np.ndarray:
