@@ -74,6 +74,7 @@ class PaperConfig:
     span_k: int = 9               # span k (section 7: 9)
     train_hop: int = 12           # stride between training windows (REPORT.md says why)
     n_hidden: int = 32            # LSTM units per direction and layer (not stated in the paper; REPORT.md says why)
+    speaker_blstm_hidden: int = 64  # the speaker BLSTMs' units per direction and layer (REPORT.md says why)
     n_layers: int = 2             # stacked BLSTM layers (Figure 2 shows a deep BLSTM)
     n_motion_hidden: int = 16     # prior-motion BLSTM units (Figure 3)
     n_prior: int = 45             # frames of prior motion (section 7.2)
@@ -93,9 +94,22 @@ class PaperConfig:
         """The protocol of section 5, run to its end (no epoch cap)."""
         return TrainConfig(patience=self.patience, max_epochs=self.max_epochs, seed=self.seed, autocast=self.autocast)
 
-    def training_settings(self) -> dict:
-        """The fields that define the trained models (not the evaluation's sample counts)."""
-        return {k: v for k, v in asdict(self).items() if k not in ("n_samples", "n_alternatives", "n_boot")}
+    def hidden_of(self, family: str, setup: str) -> int:
+        """A model's LSTM units per direction: the speaker BLSTMs' own width, n_hidden for every other model."""
+        return self.speaker_blstm_hidden if is_speaker_blstm(family, setup) else self.n_hidden
+
+    def training_settings(self, family: str | None = None, setup: str | None = None) -> dict:
+        """The fields that define a trained model (not the evaluation's sample counts; the speaker BLSTMs' width
+        only for them, so that changing it trains only them again)."""
+        out = {k: v for k, v in asdict(self).items() if k not in ("n_samples", "n_alternatives", "n_boot")}
+        if family is not None and not is_speaker_blstm(family, setup):
+            out.pop("speaker_blstm_hidden")
+        return out
+
+
+def is_speaker_blstm(family: str, setup: str | None) -> bool:
+    """Whether a model is one of the speaker BLSTMs of Table 2 (single actor or combined)."""
+    return family == "blstm" and setup in SETUPS and SETUPS[setup][0] == "speaker"
 
 
 def code_fingerprint(files: tuple[str, ...] = CODE) -> str:
@@ -143,11 +157,12 @@ def train_model(corpus, family: str, setup: str, cfg: PaperConfig, progress: boo
         return ensure_causal(corpus, setup, w, m, tcfg, cfg.batch_size, progress=progress)
     if family == "blstm":
         w = WindowConfig(n_steps=cfg.n_steps, span_k=cfg.span_k, hop=cfg.train_hop)
-        m = BLSTMConfig(n_hidden=cfg.n_hidden, n_layers=cfg.n_layers, span_k=cfg.span_k)
+        m = BLSTMConfig(n_hidden=cfg.hidden_of(family, setup), n_layers=cfg.n_layers, span_k=cfg.span_k)
         return cache.ensure_blstm(corpus, setup, w, m, tcfg, cfg.batch_size, progress)
-    if family == "sequence_cvae":  # on top of the combined BLSTM of the same setup (trained first, or loaded)
+    if family == "sequence_cvae":  # on top of the combined BLSTM of the setup with n_hidden units (trained first, or loaded)
         w = WindowConfig(n_steps=cfg.n_steps, span_k=cfg.span_k, hop=cfg.train_hop)
-        mean = train_model(corpus, "blstm", setup, cfg, progress)
+        mean = cache.ensure_blstm(corpus, setup, w, BLSTMConfig(n_hidden=cfg.n_hidden, n_layers=cfg.n_layers,
+                                                               span_k=cfg.span_k), tcfg, cfg.batch_size, progress)
         m = sequence_cvae.SequenceCVAEConfig(n_latent=cfg.n_latent, n_hidden=cfg.n_hidden, n_layers=cfg.n_layers,
                                              n_encoder_hidden=cfg.n_encoder_hidden, span_k=cfg.span_k,
                                              mean_hidden=cfg.n_hidden, mean_layers=cfg.n_layers)
@@ -219,7 +234,8 @@ def save_results(res: dict, out: Path = RESULTS) -> None:
 
 def is_current(entry: dict | None, cfg: PaperConfig, corpus_fp: str, code_fp: str, path: Path) -> bool:
     """Whether a model's recorded entry still stands for the current settings, corpus and code."""
-    return bool(entry) and path.is_file() and entry.get("settings") == cfg.training_settings() \
+    return bool(entry) and path.is_file() and entry.get("settings") == cfg.training_settings(entry.get("family"),
+                                                                                             entry.get("setup")) \
         and entry.get("corpus_fingerprint") == corpus_fp and entry.get("code_fingerprint") == code_fp
 
 
@@ -258,7 +274,8 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
         ship(Path(ckpt["path"]), path)
         h = ckpt["history"]
         res["models"][key] = {
-            "family": family, "setup": setup, "role": SETUPS[setup][0], "settings": cfg.training_settings(),
+            "family": family, "setup": setup, "role": SETUPS[setup][0],
+            "settings": cfg.training_settings(family, setup),
             "commit": commit(), "corpus_fingerprint": corpus_fp, "code_fingerprint": fingerprint_of(family, fps),
             "wall_s": round(wall, 1), "train_seconds": round(sum(r["seconds"] for r in h), 1), "epochs": len(h),
             "best_epoch": int(np.argmin([r["val_loss"] for r in h])) + 1, "best_val_loss": float(ckpt["val_loss"]),

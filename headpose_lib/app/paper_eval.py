@@ -107,8 +107,8 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
             sq["mean pose"].append(((mean - t) ** 2).sum())
             if alts is not None:
                 sq["floor"].append(((alts[i].mean(0) - t) ** 2).sum() * k / (k + 1))
-            if blind is not None:  # the recorded track is no draw of these: take their mean's own noise out
-                sq["blind floor"].append(((blind[i].mean(0) - t) ** 2).sum() - blind[i].var(0, ddof=1).sum() / k)
+            if blind is not None:  # the recorded track is no draw of these (k / (k + 1) would not hold)
+                sq["blind floor"].append(truth.error_to_mean(t, blind[i]).sum())
             frames.append(t.size)
         n_g = sum(frames[first:])
         out["groups"][g] = {"n_test": len(test), "table": stats.table1({g: [p[0] for p in preds]})[g],

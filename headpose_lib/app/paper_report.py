@@ -237,7 +237,13 @@ per direction, a hop of 12 frames (about 31k windows a single-actor epoch and 62
 the paper's 7e4-3e5), batches of 128 under bfloat16 autocast (`bench/bench_autocast.py`: the same validation loss
 as float32 within the seeds' spread). The wall time of every model is in the table. The causal models of notebook 09
 (our addition) use the same window, hop, batch and protocol, with 64 units in their one direction: as many as
-the BLSTM's two directions together."""
+the BLSTM's two directions together.
+
+The speaker BLSTMs of Table 2 (speaker_A, speaker_B, speaker_AB) have 64 units per direction. At 32 they stayed
+at 1.20, 1.13 and 1.15 times the best achievable error, while the causal speaker models with 64 units in one
+direction reached 1.13-1.14 on speaker_A, which pointed at the width. A combined speaker epoch at 64 units was
+expected to fit the budget (about a minute, from the 32-unit run's 26 s and the bench's ratio of 2.3; the table
+has the wall times). Our sequence CVAE keeps its 32-unit combined BLSTM as its mean path."""
 
 
 SUMMARY_METRICS = ("MSE / floor", "mismatch / MSE", "FD d1 / true", "speed deg/s", "stats |log|", "spread / true", "coupling")

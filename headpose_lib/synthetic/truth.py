@@ -188,6 +188,12 @@ def parity_blind(corpus: Corpus, prepared, utterances: list[Utterance], role: st
     return {u: 0.5 * (a[u] + b[u]) for u in a}
 
 
+def error_to_mean(track: np.ndarray, draws: np.ndarray) -> np.ndarray:
+    """Summed squared error per axis (3,) of a track (T, 3) against the mean of the distribution that K draws
+    (k, T, 3) sample: the error to their mean less that mean's own noise, var / K (unbiased either way)."""
+    return ((draws.mean(0) - track) ** 2).sum(0) - draws.var(0, ddof=1).sum(0) / len(draws)
+
+
 def prepared_alternatives(corpus: Corpus, prepared, utt: Utterance, role: str, k: int) -> np.ndarray:
     """K true alternatives (k, n_frames, 3) of an utterance's track in the prepared corpus's normalised units."""
     return alternatives_by_utterance(corpus, prepared, [utt], role, k)[utt.utt_id]

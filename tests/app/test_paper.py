@@ -14,7 +14,7 @@ from headpose_lib.synthetic.generator import Profile, generate
 from headpose_lib.training.cache import load_model
 from headpose_lib.training.checkpoint import load_checkpoint
 
-TOY = paper.PaperConfig(n_steps=32, span_k=3, train_hop=16, n_hidden=8, n_motion_hidden=4, n_prior=8,
+TOY = paper.PaperConfig(n_steps=32, span_k=3, train_hop=16, n_hidden=8, speaker_blstm_hidden=10, n_motion_hidden=4, n_prior=8,
                         n_encoder_hidden=8, batch_size=64, autocast=None, max_epochs=1, n_samples=2,
                         n_alternatives=3, n_boot=20)
 
@@ -34,7 +34,8 @@ def test_every_model_is_trained_scored_and_shipped(toy_run):
     assert sorted(res["models"]) == sorted(f"{f}/{s}" for f, s in paper.MODELS + paper.OURS + paper.LIVE)
     assert len(paper.MODELS) == 11 and len(paper.OURS) == 2 and len(paper.LIVE) == 10
     for key, e in res["models"].items():
-        assert e["settings"] == TOY.training_settings() and e["wall_s"] > 0 and e["epochs"] == 1
+        assert e["settings"] == TOY.training_settings(e["family"], e["setup"]) and e["wall_s"] > 0 and e["epochs"] == 1
+        assert ("speaker_blstm_hidden" in e["settings"]) == (key in ("blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB"))
         assert e["corpus_fingerprint"] == res["corpus"]["fingerprint"] and len(e["code_fingerprint"]) == 16
         # our families' fingerprints add their own modules
         code = paper.LIVE_CODE if key.startswith("causal_L") else paper.OURS_CODE if key.startswith("sequence") else paper.CODE
@@ -42,8 +43,10 @@ def test_every_model_is_trained_scored_and_shipped(toy_run):
         shipped = load_checkpoint(out / e["checkpoint"])
         assert shipped["optimizer"] is None and "rng" not in shipped
         assert {v.dtype for v in shipped["state_dict"].values() if v.is_floating_point()} == {torch.float16}
-        model, _ = load_model(out / e["checkpoint"])  # float16 weights load into a float32 model
+        model, ckpt = load_model(out / e["checkpoint"])  # float16 weights load into a float32 model
         assert {p.dtype for p in model.parameters()} == {torch.float32}
+        if e["family"] == "blstm":  # the speaker BLSTMs have their own width
+            assert ckpt["model_config"]["n_hidden"] == (10 if e["role"] == "speaker" else 8)
     saved = json.loads((out / "results.json").read_text())
     assert saved["format"] == paper.FORMAT and saved["models"].keys() == res["models"].keys()
 
@@ -102,6 +105,10 @@ def test_a_current_model_is_not_trained_again(toy_run, tmp_path):
     entry = res["models"]["blstm/speaker_A"]
     assert not paper.is_current(entry, changed, res["corpus"]["fingerprint"], entry["code_fingerprint"],
                                 copy / entry["checkpoint"])  # other settings: trained again
+    wider = paper.PaperConfig(**{**TOY.__dict__, "speaker_blstm_hidden": 12})  # trains the speaker BLSTMs again, only
+    again = {k for k, e in res["models"].items() if not paper.is_current(
+             e, wider, res["corpus"]["fingerprint"], e["code_fingerprint"], copy / e["checkpoint"])}
+    assert again == {"blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB"}
 
 
 def test_short_model_names(toy_run, tmp_path):

@@ -35,3 +35,14 @@ def test_parity_blind_draws_average_the_bob_out(tiny_corpus):
         yaw_step = lambda x: np.abs(np.diff(x[..., 1], axis=-1)).mean()  # noqa: E731  the bob is fast yaw motion
         assert yaw_step(b) < 0.8 * yaw_step(a)
         assert np.abs(a[..., 0] - b[..., 0]).max() < 0.1 * np.abs(a[..., 0]).max()  # the nod barely moves
+
+
+def test_error_to_mean_takes_out_the_noise_of_the_mean():
+    r = np.random.default_rng(0)
+    truth_mean = r.standard_normal((400, 3))
+    track = truth_mean + 2.0 * r.standard_normal((400, 3))  # a draw of another spread than the K draws
+    draws = truth_mean + 0.5 * r.standard_normal((4, 400, 3))
+    exact = ((truth_mean - track) ** 2).sum(0)
+    raw = ((draws.mean(0) - track) ** 2).sum(0)
+    est = truth.error_to_mean(track, draws)
+    assert np.all(raw > est) and np.allclose(est, exact, rtol=0.05)
