@@ -85,6 +85,7 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
     train = split.of("train")
     out = {"groups": {}}
     sq = {"model": [], "mean pose": [], "floor": [], "mean of samples": [], "blind floor": []}
+    parts = {p: {"model": [], "floor": []} for p in ("first window", "after it")}  # model and floor error per part
     frames = []
     for g in groups_of(setup):
         test = [u for u in setup_utterances(split.of("test"), g) if prepared.usable(u, role)]
@@ -107,6 +108,9 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
             sq["mean pose"].append(((mean - t) ** 2).sum())
             if alts is not None:
                 sq["floor"].append(((alts[i].mean(0) - t) ** 2).sum() * k / (k + 1))
+                for part, rows in zip(parts, (slice(0, cfg.n_steps), slice(cfg.n_steps, None))):
+                    parts[part]["model"].append(((p[0] - t)[rows] ** 2).sum())
+                    parts[part]["floor"].append(((alts[i].mean(0) - t)[rows] ** 2).sum() * k / (k + 1))
             if blind is not None:  # the recorded track is no draw of these (k / (k + 1) would not hold)
                 sq["blind floor"].append(truth.error_to_mean(t, blind[i]).sum())
             frames.append(t.size)
@@ -138,6 +142,10 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
         out["floor_mse"] = float(f.sum() / n.sum())
         out["over_floor"] = float(m.sum() / f.sum())
         out["over_floor_ci"] = metrics.bootstrap_ratio(m, f, cfg.n_boot)
+    if sq["floor"]:  # the utterances' first window (the onset, the previous turn's posture unseen) and the rest
+        out["over_floor_by_part"] = {part: {"over_floor": float(np.sum(v["model"]) / np.sum(v["floor"])),
+                                            "over_floor_ci": metrics.bootstrap_ratio(v["model"], v["floor"], cfg.n_boot)}
+                                     for part, v in parts.items() if np.sum(v["floor"]) > 0}
     if sq["blind floor"] and len(sq["blind floor"]) == len(m):  # a speaker model: the floor blind to the bob's side
         b = np.asarray(sq["blind floor"])
         out["floor_blind_to_bob_side_mse"] = float(b.sum() / n.sum())

@@ -91,6 +91,15 @@ def claims(res: dict) -> list[tuple[str, str, str]]:
                         verdict_of(all(m[k]["test"][over] <= 1.1 for k in sb)),
                         ", ".join(f"{k} {m[k]['test'][over]:.2f} [{m[k]['test'][over + '_ci'][0]:.2f}, "
                                   f"{m[k]['test'][over + '_ci'][1]:.2f}]" for k in sb) + " (MSE / floor)"))
+    sb = [k for k in ("blstm/speaker_A", "blstm/speaker_B") if k in m and "after it" in m[k]["test"].get("over_floor_by_part", {})]
+    if sb:
+        parts = {k: m[k]["test"]["over_floor_by_part"] for k in sb}
+        out.append(("Speaker BLSTM test MSE at most 1.1 times the best achievable after the first 129 frames of each "
+                    "utterance, where the head still carries the previous turn, which the model never hears (our "
+                    "diagnosis of the goal above)", verdict_of(all(p["after it"]["over_floor"] <= 1.1 for p in parts.values())),
+                    "; ".join(f"{k}: after the first window {p['after it']['over_floor']:.2f} "
+                              f"[{p['after it']['over_floor_ci'][0]:.2f}, {p['after it']['over_floor_ci'][1]:.2f}], "
+                              f"in it {p['first window']['over_floor']:.2f}" for k, p in parts.items()) + " (MSE / floor)"))
     if all(k in m for k in ("blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB")) and all(
             "mse" in m[f"blstm/{s}"]["test"]["groups"].get(s, {}) and "mse" in m["blstm/speaker_AB"]["test"]["groups"].get(s, {})
             for s in ("speaker_A", "speaker_B")):

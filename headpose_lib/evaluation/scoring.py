@@ -139,8 +139,8 @@ def ensure_models(corpus, sz: Sizes, progress: bool = True) -> dict[str, dict]:
             "CVAE (ours)": lambda s: ensure_sequence_cvae(corpus, s, sz, progress)}
     in_workers = {"CVAE": ensure_cvae, "CVAE (ours)": ensure_sequence_cvae}
     for family, ensure in make.items():
-        if family == "CVAE":  # both CVAE families at once, each setup in its own one-thread process, after the
-            for s in sorted(set(TABLE_SETUPS["CVAE (ours)"].values())):  # mean paths, trained here as notebook 05 does
+        if family == "CVAE":  # first our CVAE's BLSTM mean paths, here (as notebook 05 trains them), then every
+            for s in sorted(set(TABLE_SETUPS["CVAE (ours)"].values())):  # setup of both CVAE families in a worker
                 try:
                     cache.ensure_blstm(corpus, s, w, bm, tcfg, sz.batch_size, progress)
                 except NoData:

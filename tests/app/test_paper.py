@@ -60,6 +60,12 @@ def test_the_numbers_are_the_shipped_models(toy_run):
         assert t["mse_ci"][0] <= t["mse"] <= t["mse_ci"][1]
         assert t["over_mean_pose"] == pytest.approx(t["mse"] / t["mean_pose_mse"])
         assert t["over_floor"] == pytest.approx(t["mse"] / t["floor_mse"]) and t["floor_mse"] > 0
+        parts = [v["over_floor"] for v in t["over_floor_by_part"].values()]  # first window, after it
+        assert min(parts) <= t["over_floor"] * (1 + 1e-9) and t["over_floor"] <= max(parts) * (1 + 1e-9)
+        if e["role"] == "speaker":  # the floor blind to the yaw bob's side
+            assert t["over_floor_blind_to_bob_side"] == pytest.approx(t["mse"] / t["floor_blind_to_bob_side_mse"])
+        else:
+            assert "over_floor_blind_to_bob_side" not in t
         if e["family"] in ("cvae", "sequence_cvae"):  # one sample is a draw; the mean of the samples is the CVAE's prediction under MSE
             ms = t["mean_of_samples"]
             assert ms["n_samples"] == TOY.n_samples and ms["mse_ci"][0] <= ms["mse"] <= ms["mse_ci"][1]
