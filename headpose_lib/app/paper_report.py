@@ -250,9 +250,9 @@ the BLSTM's two directions together.
 
 The speaker BLSTMs of Table 2 (speaker_A, speaker_B, speaker_AB) have 64 units per direction. At 32 they stayed
 at 1.20, 1.13 and 1.15 times the best achievable error, while the causal speaker models with 64 units in one
-direction reached 1.13-1.14 on speaker_A, which pointed at the width. A combined speaker epoch at 64 units was
-expected to fit the budget (about a minute, from the 32-unit run's 26 s and the bench's ratio of 2.3; the table
-has the wall times). Our sequence CVAE keeps its 32-unit combined BLSTM as its mean path."""
+direction reached 1.13-1.14 on speaker_A, which pointed at the width. A combined speaker epoch at 64 units takes
+about 50 s on two cores (30-38 s a single-actor one), well within the budget; the table has the 64-unit models'
+figures. Our sequence CVAE keeps its 32-unit combined BLSTM as its mean path."""
 
 
 SUMMARY_METRICS = ("MSE / floor", "mismatch / MSE", "FD d1 / true", "speed deg/s", "stats |log|", "spread / true", "coupling")

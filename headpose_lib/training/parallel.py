@@ -1,7 +1,8 @@
 """Several models trained at once, each in its own process on one thread: the notebooks' CVAEs on two cores.
 
-At the notebooks' sizes a second torch thread buys a training run almost nothing (notebook 07's CVAE of
-speaker_AB: 44.2 s on one thread, 43.8 s on two), while a second run beside it gets the other core. So
+At the notebooks' sizes a second torch thread speeds a training run up by only a fifth, while a second run
+beside it has the other core (`bench/bench_parallel.py`, notebook 07's CVAEs: speaker_AB in 51 s on one thread
+and 43 s on two; speaker_AB and listener_AB in 55 s at once, one thread each, and 89 s in turn on two). So
 `ensure_all` gives each job its own process with one thread, `workers` at a time. A job is a picklable call
 that trains a model into the checkpoint cache (or finds it there), such as
 `functools.partial(cache.ensure_cvae, corpus, setup, ...)`; afterwards the caller makes the same call in its
