@@ -7,7 +7,8 @@ and 43 s on two; speaker_AB and listener_AB in 55 s at once, one thread each, an
 that trains a model into the checkpoint cache (or finds it there), such as
 `functools.partial(cache.ensure_cvae, corpus, setup, ...)`; afterwards the caller makes the same call in its
 own process, which loads the checkpoint. A job always runs on one thread, whatever `workers` is, so its
-weights do not depend on how many ran beside it.
+weights do not depend on how many ran beside it. The workers are spawned, not forked: a script that calls
+this (or `evaluation.scoring.ensure_models`) keeps its top-level work under `if __name__ == "__main__":`.
 """
 
 from __future__ import annotations
