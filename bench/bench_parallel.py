@@ -40,8 +40,7 @@ def scratch_copy(src: Path, dst: Path) -> Path:
     dst.mkdir(parents=True)
     for name in ("sessions", "truth"):
         (dst / name).symlink_to(src / name)
-    for name in ("corpus.json",):
-        shutil.copy(src / name, dst / name)
+    shutil.copy(src / "corpus.json", dst / "corpus.json")
     shutil.copytree(src / "derived", dst / "derived", ignore=shutil.ignore_patterns("cvae", "sequence_cvae"))
     return dst
 

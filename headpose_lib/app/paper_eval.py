@@ -102,15 +102,17 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
         k = cfg.n_alternatives
         first = len(frames)
         for p, t, i in zip(preds, true, range(len(test))):
-            sq["model"].append(((p[0] - t) ** 2).sum())
+            err = (p[0] - t) ** 2  # (T, 3)
+            sq["model"].append(err.sum())
             if len(p) > 1:  # a CVAE's samples: their mean is its prediction under MSE
                 sq["mean of samples"].append(((p.mean(0) - t) ** 2).sum())
             sq["mean pose"].append(((mean - t) ** 2).sum())
             if alts is not None:
-                sq["floor"].append(((alts[i].mean(0) - t) ** 2).sum() * k / (k + 1))
+                err_cm = (alts[i].mean(0) - t) ** 2  # (T, 3): the conditional mean's, estimated from K
+                sq["floor"].append(err_cm.sum() * k / (k + 1))
                 for part, rows in zip(parts, (slice(0, cfg.n_steps), slice(cfg.n_steps, None))):
-                    parts[part]["model"].append(((p[0] - t)[rows] ** 2).sum())
-                    parts[part]["floor"].append(((alts[i].mean(0) - t)[rows] ** 2).sum() * k / (k + 1))
+                    parts[part]["model"].append(err[rows].sum())
+                    parts[part]["floor"].append(err_cm[rows].sum() * k / (k + 1))
             if blind is not None:  # the recorded track is no draw of these (k / (k + 1) would not hold)
                 sq["blind floor"].append(truth.error_to_mean(t, blind[i]).sum())
             frames.append(t.size)

@@ -180,7 +180,8 @@ def parity_blind(corpus: Corpus, prepared, utterances: list[Utterance], role: st
     The speech settles it, so the conditional mean holds the bob; but a predictor that reads a window of the
     utterance (the paper's 129 frames) cannot count the syllables since its start, and for it the side is
     a coin toss. The mean of these draws is the conditional mean without the side: the best such a
-    predictor can do. (A listener has no bob: its draws are the alternatives.) `drawn`: the K alternatives of
+    predictor can do. (A listener's head bobs only in its own turns, so for it the draws are all but the
+    alternatives.) `drawn`: the K alternatives of
     `alternatives_by_utterance`, where they are drawn already.
     """
     a = alternatives_by_utterance(corpus, prepared, utterances, role, k) if drawn is None else drawn

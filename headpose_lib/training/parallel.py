@@ -28,8 +28,7 @@ def default_workers() -> int:
 
 
 def _one_thread() -> None:
-    """Worker start-up: one torch thread (and one BLAS thread) per process."""
-    os.environ["OMP_NUM_THREADS"] = "1"
+    """Worker start-up: one torch thread per process."""
     import torch
     torch.set_num_threads(1)
 

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from headpose_lib.core.errors import HeadposeError
+from headpose_lib.core.paths import checkpoints_dir
 from headpose_lib.corpus.splits import NoData
 from headpose_lib.models import cvae
 from headpose_lib.models.windows import WindowConfig
@@ -53,8 +54,11 @@ def test_a_model_trained_in_a_worker_is_the_one_trained_here_on_one_thread(tiny_
     tcfg = TrainConfig(max_epochs=2, seed=4)
     job = partial(cache.ensure_cvae, str(corpus_copy), "speaker_AB", WCFG, CFG, tcfg, 64, 1.0, False)
     parallel.ensure_all([job], workers=1)
+    written = list((checkpoints_dir(corpus_copy) / "cvae").glob("speaker_AB-*/best.pt"))
+    assert len(written) == 1, "the worker wrote the checkpoint"
+    before = written[0].stat().st_mtime_ns
     trained_there, ck = job()  # found in the cache, not trained again
-    assert len(ck["history"]) == 2
+    assert len(ck["history"]) == 2 and written[0].stat().st_mtime_ns == before
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
