@@ -37,7 +37,7 @@ from headpose_lib.core.paths import REPO_ROOT, corpus_dir
 from headpose_lib.corpus.load import load_corpus
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits, fingerprint
 from headpose_lib.features.store import ensure_features
-from headpose_lib.models import causal, cvae, prior_motion, sequence_cvae
+from headpose_lib.models import causal, cvae, prior_motion, sequence_cvae, speech_prior
 from headpose_lib.models.blstm import BLSTMConfig
 from headpose_lib.models.causal import CausalConfig
 from headpose_lib.models.cvae import CVAEConfig
@@ -47,6 +47,7 @@ from headpose_lib.models.windows import WindowConfig
 from headpose_lib.training import cache
 from headpose_lib.training.causal import ensure_causal
 from headpose_lib.training.sequence_cvae import ensure_sequence_cvae
+from headpose_lib.training.speech_prior import ensure_speech_prior
 from headpose_lib.training.checkpoint import load_checkpoint, write_checkpoint
 from headpose_lib.training.protocol import TrainConfig
 
@@ -61,9 +62,11 @@ CODE = ("models/blstm.py", "models/prior_motion.py", "models/cvae.py", "models/w
 # (L = 6, the issue's operating point, first; then the ends of the curve, then the rest)
 LIVE = [(f"causal_L{L}", s) for L in (6, 0, 30, 3, 15) for s in causal.SETUPS[::-1]]
 LIVE_CODE = CODE + ("models/causal.py", "training/causal.py")
-# our sequence CVAE (notebook 07) beside the paper's, on the same setups, its mean path the combined BLSTM
-OURS = [("sequence_cvae", s) for s in sequence_cvae.SETUPS]
+# our sequence CVAE (notebook 07) beside the paper's, on the same setups, its mean path the combined BLSTM; then
+# its speech prior, fitted to the trained CVAE's codes (the CVAE it holds is the one above, unchanged)
+OURS = [("sequence_cvae", s) for s in sequence_cvae.SETUPS] + [("speech_prior", s) for s in speech_prior.SETUPS]
 OURS_CODE = CODE + ("models/sequence_cvae.py", "training/sequence_cvae.py")
+PRIOR_CODE = OURS_CODE + ("models/speech_prior.py", "training/speech_prior.py")
 
 
 @dataclass(frozen=True)
@@ -167,6 +170,9 @@ def train_model(corpus, family: str, setup: str, cfg: PaperConfig, progress: boo
                                              n_encoder_hidden=cfg.n_encoder_hidden, span_k=cfg.span_k,
                                              mean_hidden=cfg.n_hidden, mean_layers=cfg.n_layers)
         return ensure_sequence_cvae(corpus, setup, w, m, tcfg, cfg.batch_size, cfg.beta, mean, progress)
+    if family == "speech_prior":  # fitted to the codes of the setup's sequence CVAE (trained first, or loaded)
+        return ensure_speech_prior(corpus, setup, train_model(corpus, "sequence_cvae", setup, cfg, progress), cfg.n_hidden,
+                                   tcfg, cfg.batch_size, progress)
     if family == "prior_motion":
         w = WindowConfig(n_steps=cfg.n_steps, span_k=1, hop=cfg.train_hop)
         m = PriorMotionConfig(n_hidden=cfg.n_hidden, n_layers=cfg.n_layers, n_motion_hidden=cfg.n_motion_hidden,
@@ -241,7 +247,9 @@ def is_current(entry: dict | None, cfg: PaperConfig, corpus_fp: str, code_fp: st
 
 def fingerprint_of(family: str, fps: dict) -> str:
     """The code fingerprint that a model of this family records: the paper's code, or it and our family's modules."""
-    return fps["live" if lookahead_of(family) is not None else "ours" if family == "sequence_cvae" else "paper"]
+    if lookahead_of(family) is not None:
+        return fps["live"]
+    return fps[{"sequence_cvae": "ours", "speech_prior": "prior"}.get(family, "paper")]
 
 
 def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only: list[str] | None = None,
@@ -250,7 +258,8 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
     root = ensure_paper_corpus(corpus or REPO_ROOT / "data" / "paper", cfg.seed)
     prepared, store, split = ensure_prepared(root), ensure_features(root), ensure_splits(root)
     corpus_fp = fingerprint(load_corpus(root))
-    fps = {"paper": code_fingerprint(), "live": code_fingerprint(LIVE_CODE), "ours": code_fingerprint(OURS_CODE)}
+    fps = {"paper": code_fingerprint(), "live": code_fingerprint(LIVE_CODE), "ours": code_fingerprint(OURS_CODE),
+           "prior": code_fingerprint(PRIOR_CODE)}
     res = load_results(out)
     res["corpus"] = {"path": str(root), "fingerprint": corpus_fp, "splits": split.counts()}
     todo = [(f, s) for f, s in MODELS + OURS + (LIVE if live else []) if only is None or f"{f}/{s}" in only or s in only]

@@ -16,13 +16,14 @@ from headpose_lib.corpus import stats
 from headpose_lib.corpus.load import load_corpus
 from headpose_lib.evaluation.recombination import paper_hop
 from headpose_lib.evaluation import metrics, scoring
-from headpose_lib.models import causal, cvae, prior_motion, sequence_cvae
+from headpose_lib.models import causal, prior_motion
 from headpose_lib.models.registry import SETUPS, setup_utterances
 from headpose_lib.models.windows import WindowConfig, predict_utterance, window_starts
 from headpose_lib.synthetic import truth
 from headpose_lib.training.cache import load_model
 
 _ALTS: dict = {}  # (corpus, group, k) -> alternatives per test utterance, drawn once per process
+SAMPLERS = ("cvae", "sequence_cvae", "speech_prior")  # the families that give samples
 
 
 def groups_of(setup: str) -> list[str]:
@@ -71,8 +72,7 @@ def predict(family: str, model, ckpt: dict, prepared, u, features: np.ndarray, n
     if family == "prior_motion":
         s = prior_motion.start_motion(prepared, u, ckpt["extra"]["role"], model.config.n_prior, removed)
         return prior_motion.rollout(model, features, s, w.n_steps)[0][None]
-    sampler = sequence_cvae if family == "sequence_cvae" else cvae
-    return sampler.sample_utterance(model, features, w, n_samples, scoring.utterance_seed(seed, u), hop=paper_hop(w))[0]
+    return scoring.draw_samples(model, features, w, n_samples, scoring.utterance_seed(seed, u), paper_hop(w))
 
 
 def score_model(root, prepared, store, split, family: str, setup: str, path, cfg) -> dict:
@@ -125,7 +125,7 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
                             if blind is not None else None,
                             "speed_deg_s": float(np.mean([np.linalg.norm(metrics.velocity(p[0] * prepared.std), axis=1).mean()
                                                           for p in preds]))}
-        if family in ("cvae", "sequence_cvae") and alts is not None:
+        if family in SAMPLERS and alts is not None:
             out["groups"][g]["spread_over_true"] = float(np.mean([metrics.pairwise_distance(p) / metrics.pairwise_distance(a)
                                                                   for p, a in zip(preds, alts)]))
             out["groups"][g]["mean_of_samples_mse"] = float(np.mean(np.concatenate(
@@ -189,7 +189,7 @@ def recorded_tables(root, prepared, split, k: int) -> dict:
 def summary_with_intervals(root, prepared, store, split, paths: dict, cfg) -> dict:
     """Notebook 08's summary on the paper models ((family, setup) -> checkpoint), bootstrap-able metrics with 95% intervals."""
     corpus = load_corpus(root)
-    fam = {"BLSTM": "blstm", "prior motion": "prior_motion", "CVAE": "cvae", "CVAE (ours)": "sequence_cvae"}
+    fam = {"BLSTM": "blstm", "prior motion": "prior_motion", "CVAE": "cvae", "CVAE (ours)": "speech_prior"}
     models = {row: {} for row in fam}
     for row, setups in scoring.TABLE_SETUPS.items():
         for s in set(setups.values()):

@@ -50,7 +50,7 @@ from headpose_lib.corpus.load import Utterance
 from headpose_lib.corpus.splits import NoData
 from headpose_lib.evaluation import coupling, metrics
 from headpose_lib.evaluation.recombination import paper_hop
-from headpose_lib.models import blstm, cvae, prior_motion, sequence_cvae
+from headpose_lib.models import blstm, cvae, prior_motion, sequence_cvae, speech_prior
 from headpose_lib.models.registry import setup_utterances
 from headpose_lib.models.windows import WindowConfig, predict_utterance
 from headpose_lib.training import cache, parallel
@@ -236,10 +236,15 @@ def model_predictor(family: str, models: dict, prepared, n_samples: int = 1, see
             if family == "prior motion":
                 s = prior_motion.start_motion(prepared, u, role, model.config.n_prior, removed)
                 return prior_motion.rollout(model, features, s, w.n_steps)[0][None]  # (1, T, 3)
-            sampler = cvae if family == "CVAE" else sequence_cvae
-            return sampler.sample_utterance(model, features, w, n_samples, utterance_seed(seed, u), hop=hop)[0]  # (S, T, 3)
+            return draw_samples(model, features, w, n_samples, utterance_seed(seed, u), hop)  # (S, T, 3)
         return predict
     return for_group
+
+
+def draw_samples(model, features: np.ndarray, w: WindowConfig, n_samples: int, seed: int, hop: int) -> np.ndarray:
+    """Samples (S, T, 3) of one utterance from any of the CVAEs: the paper's, our sequence CVAE, or it with its speech prior."""
+    sampler = {cvae.CVAE: cvae, sequence_cvae.SequenceCVAE: sequence_cvae, speech_prior.SpeechPriorCVAE: speech_prior}
+    return sampler[type(model)].sample_utterance(model, features, w, n_samples, seed, hop=hop)[0]
 
 
 def mean_pose_predictor(prepared, train: list[Utterance]) -> Callable[[str], Predictor]:

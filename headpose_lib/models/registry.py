@@ -11,6 +11,7 @@ from headpose_lib.models.causal import CausalConfig, CausalLSTM
 from headpose_lib.models.cvae import CVAE, CVAEConfig
 from headpose_lib.models.prior_motion import PriorMotionBLSTM, PriorMotionConfig
 from headpose_lib.models.sequence_cvae import SequenceCVAE, SequenceCVAEConfig
+from headpose_lib.models.speech_prior import SpeechPriorCVAE, SpeechPriorConfig
 
 # family name -> (model class, config class)
 FAMILIES = {
@@ -18,6 +19,7 @@ FAMILIES = {
     "prior_motion": (PriorMotionBLSTM, PriorMotionConfig),
     "cvae": (CVAE, CVAEConfig),
     "sequence_cvae": (SequenceCVAE, SequenceCVAEConfig),  # our addition: a latent per segment (notebook 07)
+    "speech_prior": (SpeechPriorCVAE, SpeechPriorConfig),  # our addition: it, frozen, with a prior that hears the speech
     "causal": (CausalLSTM, CausalConfig),  # our addition for live use (notebook 09)
 }
 
