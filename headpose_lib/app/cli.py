@@ -41,12 +41,12 @@ def _predict(args) -> None:
     """headpose predict"""
     from headpose_lib.app.predict import parse_channel, predict_file
     t0 = time.perf_counter()
-    model = args.model or (f"paper:sequence_cvae/{args.role}_AB" if args.samples > 1 else f"paper:{args.role}_AB")
+    model = args.model or (f"paper:speech_prior/{args.role}_AB" if args.samples > 1 else f"paper:{args.role}_AB")
     if model.startswith("paper:"):  # a shipped model of results/paper/ by its short name
         from headpose_lib.app.paper import RESULTS, model_path, resolve_model
-        if args.model is None and args.samples > 1 and not model_path(RESULTS, "sequence_cvae", f"{args.role}_AB").is_file():
+        if args.model is None and args.samples > 1 and not model_path(RESULTS, "speech_prior", f"{args.role}_AB").is_file():
             model = f"paper:cvae/{args.role}_AB"  # our CVAE of this role not shipped yet (`make paper` trains it)
-            print(f"note: paper:sequence_cvae/{args.role}_AB is not shipped yet; sampling the paper's CVAE, {model}",
+            print(f"note: paper:speech_prior/{args.role}_AB is not shipped yet; sampling the paper's CVAE, {model}",
                   file=sys.stderr)
         model = resolve_model(model, lookahead=args.lookahead)
     written, rot = predict_file(args.speech, from_cwd(model), args.role, args.out, args.samples, args.seed,
@@ -62,6 +62,7 @@ def _train(args) -> None:
     from headpose_lib.training.cache import train_family
     from headpose_lib.training.causal import train_causal
     from headpose_lib.training.sequence_cvae import train_sequence_cvae
+    from headpose_lib.training.speech_prior import train_speech_prior
     corpus = ensure_corpus(corpus_dir(args.corpus))  # the default synthetic corpus is generated if missing
     t0 = time.perf_counter()
     sizes = dict(n_steps=args.n_steps, hop=args.hop, n_hidden=args.hidden, n_layers=args.layers,
@@ -72,6 +73,8 @@ def _train(args) -> None:
         raise HeadposeError(None, f"--lookahead is for the causal family; a {args.family} model reads the whole utterance")
     elif args.family == "sequence_cvae":
         path, ckpt = train_sequence_cvae(corpus, args.setup, span_k=args.span_k, **sizes)
+    elif args.family == "speech_prior":
+        path, ckpt = train_speech_prior(corpus, args.setup, span_k=args.span_k, **sizes)
     else:
         path, ckpt = train_family(corpus, args.family, args.setup, span_k=args.span_k, **sizes)
     h = ckpt["history"]
@@ -116,12 +119,12 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("speech", type=Path, help="speech recording (WAV, FLAC or anything libsndfile reads; any rate)")
     pr.add_argument("--model", help="checkpoint (best.pt) from `headpose train` or the notebooks, or a shipped model: "
                                      "paper:<setup> (BLSTM) or paper:<family>/<setup>; by default the role's combined "
-                                     "BLSTM, or with --samples our sequence CVAE (the paper's: paper:cvae/<setup>)")
+                                     "BLSTM, or with --samples our CVAE with its speech prior (the paper's: paper:cvae/<setup>)")
     pr.add_argument("--role", choices=("speaker", "listener"), required=True,
                     help="the head of the person speaking, or of a listener responding to the speech")
     pr.add_argument("--out", type=Path, required=True, help="output file: .csv, .npz or .bvh (chosen by the ending)")
     pr.add_argument("--samples", type=int, default=1, help="number of CVAE samples (CVAE checkpoints only; above 1 "
-                                                            "without --model: paper:sequence_cvae/<role>_AB)")
+                                                            "without --model: paper:speech_prior/<role>_AB)")
     pr.add_argument("--seed", type=int, default=0, help="seeds the CVAE's draws of z: the same seed, the same output")
     pr.add_argument("--channel", default="mean", help="'mean' of all channels, or a channel number (0 is the first)")
     pr.add_argument("--prior", type=Path, help="earlier motion (.csv or .npz in degrees) to start the prior-motion "
@@ -132,9 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     pr.set_defaults(func=_predict)
 
     tr = sub.add_parser("train", help="train a model on the corpus of HEADPOSE_CORPUS with the paper's protocol")
-    tr.add_argument("family", choices=("blstm", "prior_motion", "cvae", "sequence_cvae", "causal"),
-                    help="which model (sections 4.1, 4.2, 4.3; sequence_cvae: our CVAE, notebook 07; "
-                         "causal: our live model, notebook 09)")
+    tr.add_argument("family", choices=("blstm", "prior_motion", "cvae", "sequence_cvae", "speech_prior", "causal"),
+                    help="which model (sections 4.1, 4.2, 4.3; sequence_cvae: our CVAE, notebook 07; speech_prior: "
+                         "it with the prior that hears the speech, fitted after it; causal: our live model, notebook 09)")
     tr.add_argument("setup", help="speaker_A, speaker_B, listener_A, listener_B, speaker_AB or listener_AB")
     tr.add_argument("--corpus", type=from_cwd, help="corpus folder (default: HEADPOSE_CORPUS, else data/synthetic)")
     tr.add_argument("--n-steps", type=int, default=64, help="window length n, 29..129 (paper: 129)")

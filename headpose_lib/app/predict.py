@@ -10,6 +10,7 @@ one row of 40 log filterbank values per motion frame at 59.94 fps, normalised as
   (earlier motion in degrees) or, without it, with a head at rest (0 degrees);
 - CVAE: `n_samples` draws of z from the unit Gaussian, reproducible from `seed` (section 4.3);
 - our sequence CVAE (notebook 07): `n_samples` latent sequences from its AR(1) prior, reproducible from `seed`;
+  with its speech prior (`paper:speech_prior/<setup>`, the default of `--samples`), from the prior that hears the speech;
 - causal LSTM (our addition, notebook 09): the utterance read once in order, as `headpose live` streams it.
 
 The result is in degrees, (S, T, 3) with S = 1 for the deterministic models.
@@ -35,7 +36,7 @@ def parse_channel(text: str) -> int | str:
 
 
 def family(ckpt: dict) -> str:
-    """blstm, prior_motion, cvae, sequence_cvae or causal, from the checkpoint's model class."""
+    """blstm, prior_motion, cvae, sequence_cvae, speech_prior or causal, from the checkpoint's model class."""
     return family_of(ckpt["model_class"])
 
 
@@ -53,7 +54,7 @@ def check_request(ckpt: dict, n_samples: int, with_prior: bool, path=None) -> di
     extra, kind = _needs(ckpt, path), family(ckpt)
     if n_samples < 1:
         raise HeadposeError(None, f"--samples must be at least 1, got {n_samples}")
-    if n_samples != 1 and kind not in ("cvae", "sequence_cvae"):
+    if n_samples != 1 and kind not in ("cvae", "sequence_cvae", "speech_prior"):
         raise HeadposeError(path, f"--samples {n_samples}: a {kind} model is deterministic, only a CVAE gives samples")
     if with_prior and kind != "prior_motion":
         raise HeadposeError(path, f"--prior: a {kind} model takes no prior motion, only the prior-motion model does")
@@ -94,7 +95,7 @@ def predict_features(model, ckpt: dict, features: np.ndarray, n_samples: int = 1
                      prior_deg: np.ndarray | None = None, path=None, bar=None) -> np.ndarray:
     """Rotation in degrees (S, T, 3) for normalised features (T, 40); prior_deg (P', 3) seeds the prior-motion model."""
     from headpose_lib.evaluation.recombination import paper_hop
-    from headpose_lib.models import causal, cvae, prior_motion, sequence_cvae, windows
+    from headpose_lib.models import causal, cvae, prior_motion, sequence_cvae, speech_prior, windows
     extra, kind = check_request(ckpt, n_samples, prior_deg is not None, path), family(ckpt)
     wcfg = WindowConfig(**extra["window"])
     mean, std = np.asarray(extra["motion_norm"]["mean_deg"]), np.asarray(extra["motion_norm"]["std_deg"])  # (3,)
@@ -111,8 +112,9 @@ def predict_features(model, ckpt: dict, features: np.ndarray, n_samples: int = 1
             seed_n = ((np.asarray(prior_deg, np.float64)[-P:] - mean) / std).astype(np.float32)  # (<= P, 3)
             seed_n = np.concatenate([np.repeat(seed_n[:1], P - len(seed_n), 0), seed_n])  # edge-padded to (P, 3)
         out = prior_motion.rollout(model, features, seed_n, wcfg.n_steps, bar=bar)[0][None]  # (1, T, 3)
-    elif kind == "sequence_cvae":
-        out = sequence_cvae.sample_utterance(model, features, wcfg, n_samples, seed, hop=paper_hop(wcfg), bar=bar)[0]
+    elif kind in ("sequence_cvae", "speech_prior"):
+        sampler = sequence_cvae if kind == "sequence_cvae" else speech_prior
+        out = sampler.sample_utterance(model, features, wcfg, n_samples, seed, hop=paper_hop(wcfg), bar=bar)[0]
     else:
         z = cvae.draw_z(n_samples, model.config.n_latent, seed)  # (S, n_latent)
         out = np.stack([cvae.sample_utterance(model, features, wcfg, z=zi[None], hop=paper_hop(wcfg), bar=bar)[0][0]

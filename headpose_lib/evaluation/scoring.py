@@ -56,6 +56,7 @@ from headpose_lib.models.windows import WindowConfig, predict_utterance
 from headpose_lib.training import cache, parallel
 from headpose_lib.training.protocol import TrainConfig
 from headpose_lib.training.sequence_cvae import ensure_sequence_cvae as ensure_ours
+from headpose_lib.training.speech_prior import ensure_speech_prior as ensure_prior
 
 GROUPS = stats.GROUPS
 ROLE_GROUPS = {"speaker": ("speaker_A", "speaker_B"), "listener": ("listener_A", "listener_B")}
@@ -125,19 +126,27 @@ def ensure_sequence_cvae(corpus, setup: str, sz: Sizes, progress: bool = True):
     return ensure_ours(corpus, setup, w, sequence_config(sz), tcfg, sz.batch_size, sz.beta, mean, progress)
 
 
+def ensure_speech_prior(corpus, setup: str, sz: Sizes, progress: bool = True):
+    """Our CVAE of a setup with its speech prior: the sequence CVAE (trained first if need be), then the prior on its codes."""
+    tcfg = _configs(sz)[0]
+    return ensure_prior(corpus, setup, ensure_sequence_cvae(corpus, setup, sz, progress), sz.n_hidden, tcfg,
+                        sz.batch_size, progress)
+
+
 def ensure_models(corpus, sz: Sizes, progress: bool = True) -> dict[str, dict]:
     """The trained models of each family by setup, with their window configurations.
 
     The two CVAE families train in worker processes on one thread each, two at a time on two cores
     (`parallel.ensure_all`; notebook 07 trains the paper's the same way), after the BLSTMs their mean paths use.
+    "CVAE (ours)" is our sequence CVAE with its speech prior (`models/speech_prior.py`), fitted in the same worker.
     """
     tcfg, w, w1, bm, pmc, cm = _configs(sz)
     out = {"BLSTM": {}, "prior motion": {}, "CVAE": {}, "CVAE (ours)": {}, "window": w}
     make = {"BLSTM": lambda s: cache.ensure_blstm(corpus, s, w, bm, tcfg, sz.batch_size, progress),
             "prior motion": lambda s: cache.ensure_prior_motion(corpus, s, w1, pmc, tcfg, sz.batch_size, progress),
             "CVAE": lambda s: ensure_cvae(corpus, s, sz, progress),
-            "CVAE (ours)": lambda s: ensure_sequence_cvae(corpus, s, sz, progress)}
-    in_workers = {"CVAE": ensure_cvae, "CVAE (ours)": ensure_sequence_cvae}
+            "CVAE (ours)": lambda s: ensure_speech_prior(corpus, s, sz, progress)}
+    in_workers = {"CVAE": ensure_cvae, "CVAE (ours)": ensure_speech_prior}
     for family, ensure in make.items():
         if family == "CVAE":  # first our CVAE's BLSTM mean paths, here (as notebook 05 trains them), then every
             for s in sorted(set(TABLE_SETUPS["CVAE (ours)"].values())):  # setup of both CVAE families in a worker

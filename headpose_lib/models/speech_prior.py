@@ -36,7 +36,7 @@ from torch import nn
 
 from headpose_lib.models.sequence_cvae import SequenceCVAE, SequenceCVAEConfig, sample_utterance as decode_samples
 from headpose_lib.models.sequence_cvae import segment_index, step_weights
-from headpose_lib.models.windows import WindowConfig
+from headpose_lib.models.windows import WindowConfig, gather_windows, window_starts
 
 SETUPS = ("speaker_AB", "listener_AB")  # those of our sequence CVAE
 
@@ -84,20 +84,45 @@ class SpeechPriorCVAE(nn.Module):
         return asdict(self.config)
 
 
-def codes(model: SpeechPriorCVAE, x: torch.Tensor, y: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """The frozen encoder's means (batch, S, L) of windows' motion less the mean path, and which segments are whole (batch, S)."""
-    cvae, k = model.cvae, model.cvae.config.span_k
-    c, G = (k - 1) // 2, cvae.config.segment
-    real = mask[:, :, c]                                                  # (batch, n): the window's real frames
+def window_codes(cvae: SequenceCVAE, x: torch.Tensor, motion: torch.Tensor, real: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The encoder's means (batch, S, L) of windows' motion (batch, n, 3) less the mean path, and which segments are whole (batch, S).
+
+    x (batch, n, 40) are the windows' features and real (batch, n) their real frames; segments start at each
+    window's first frame.
+    """
     with torch.no_grad():
-        motion = y[:, :, c] * real[..., None]                             # (batch, n, 3)
+        motion = motion * real[..., None]
         if cvae.mean is not None:                                         # what the BLSTM's mean leaves over
-            motion = (motion - cvae.mean(x)[:, :, c]) * real[..., None]
-        seg = segment_index(x.shape[1], G).to(x.device)                   # (n,), phase 0
+            motion = (motion - cvae.mean(x)[:, :, (cvae.config.span_k - 1) // 2]) * real[..., None]
+        seg = segment_index(x.shape[1], cvae.config.segment).to(x.device)  # (n,), phase 0
         mu, _ = cvae.encode(motion, seg)                                  # (batch, S, L)
         onehot = torch.nn.functional.one_hot(seg, mu.shape[1]).to(mu)     # (n, S)
         whole = torch.einsum("bn,ns->bs", real.to(mu), onehot) == onehot.sum(0)  # every frame of the segment real
     return mu.float(), whole
+
+
+def codes(model: SpeechPriorCVAE, x: torch.Tensor, y: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """`window_codes` of a WindowSet batch: features x (B, n, 40), span targets y (B, n, k, 3) and their mask (B, n, k)."""
+    c = (model.cvae.config.span_k - 1) // 2  # offset 0 of each step's span is the step's own frame
+    return window_codes(model.cvae, x, y[:, :, c], mask[:, :, c])
+
+
+def utterance_codes(cvae: SequenceCVAE, features: np.ndarray, track: np.ndarray, cfg: WindowConfig) -> torch.Tensor:
+    """The encoder's codes (1, T, L) of a recorded track (T, 3), windows side by side, each step's z interpolated.
+
+    Decoding these reproduces the recording as well as the CVAE can (notebook 07's diagnosis of the prior).
+    """
+    T, n, G = len(features), cfg.n_steps, cvae.config.segment
+    starts = window_starts(T, cfg, n)
+    x = torch.from_numpy(gather_windows(np.asarray(features, np.float32), starts, cfg))  # (W, n, 40)
+    steps = starts[:, None] + np.arange(n)                                               # (W, n)
+    padded = np.concatenate([np.asarray(track, np.float32), np.zeros((max(n - T, 0), 3), np.float32)])
+    mu, _ = window_codes(cvae, x, torch.from_numpy(padded[steps]), torch.from_numpy(steps < T))
+    per_step = torch.einsum("ns,wsl->wnl", step_weights(n, G, 0, cvae.config.interpolate), mu)  # (W, n, L)
+    z = torch.zeros(T, mu.shape[-1])
+    for w, s in enumerate(starts):  # the last window, aligned to the end, overwrites the overlap
+        z[s:s + n] = per_step[w, :min(n, T - s)]
+    return z[None]
 
 
 def loss(model: SpeechPriorCVAE, batch) -> dict:

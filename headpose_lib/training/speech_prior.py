@@ -13,6 +13,8 @@ from pathlib import Path
 from headpose_lib.models.speech_prior import SpeechPriorCVAE, SpeechPriorConfig, loss
 from headpose_lib.models.windows import WindowConfig, WindowSet, load_sequences
 from headpose_lib.training.cache import ensure_trained
+from headpose_lib.training.protocol import TrainConfig
+from headpose_lib.training.sequence_cvae import train_sequence_cvae
 
 
 def ensure_speech_prior(corpus, setup: str, cvae, n_hidden: int, train_cfg, batch_size: int = 32,
@@ -39,3 +41,16 @@ def ensure_speech_prior(corpus, setup: str, cvae, n_hidden: int, train_cfg, batc
                           extra={"window": asdict(window_cfg), **key, **{k: ckpt["extra"][k] for k in ("beta", "mean")
                                                                         if k in ckpt["extra"]}},
                           progress=progress)
+
+
+def train_speech_prior(corpus, setup: str, *, n_hidden: int = 32, max_epochs: int | None = None, patience: int = 5,
+                       seed: int = 0, batch_size: int = 32, progress: bool = True, **sizes) -> tuple[Path, dict]:
+    """Train (or load) the setup's sequence CVAE, then fit its speech prior (`headpose train speech_prior`); its best.pt and checkpoint."""
+    from headpose_lib.training.cache import load_model
+    path, _ = train_sequence_cvae(corpus, setup, n_hidden=n_hidden, max_epochs=max_epochs, patience=patience, seed=seed,
+                                  batch_size=batch_size, progress=progress, **sizes)
+    model, ckpt = load_model(path)
+    ckpt["path"] = str(path)
+    tcfg = TrainConfig(patience=patience, max_epochs=max_epochs, seed=seed)
+    _, prior = ensure_speech_prior(corpus, setup, (model, ckpt), n_hidden, tcfg, batch_size, progress)
+    return Path(prior["path"]), prior
