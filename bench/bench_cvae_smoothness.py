@@ -17,7 +17,8 @@ The rows:
   trained twice as long; and one z per window with a learned noise level sigma (our model with one segment
   per window and neither of our other changes);
 - ours built up one change at a time: a latent per 4 frames alone, then with a learned sigma, then with
-  the AR(1) prior, then on the BLSTM's mean (our model, `sequence_cvae.py`).
+  the AR(1) prior, then on the BLSTM's mean (our sequence CVAE, `sequence_cvae.py`), then sampled from the
+  speech prior fitted to its codes (our CVAE, `speech_prior.py`).
 It writes results/cvae_diagnosis/diagnosis.json and .md (settings, commit, wall time) for notebook 07:
 
     OMP_NUM_THREADS=2 .venv/bin/python bench/bench_cvae_smoothness.py
@@ -41,7 +42,7 @@ from headpose_lib.corpus.load import load_corpus
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.evaluation import sampling, scoring
 from headpose_lib.features.store import ensure_features
-from headpose_lib.models import cvae, sequence_cvae, windows
+from headpose_lib.models import cvae, sequence_cvae, speech_prior, windows
 from headpose_lib.models.blstm import BLSTMConfig
 from headpose_lib.synthetic import truth
 from headpose_lib.training import cache
@@ -109,6 +110,10 @@ def main(argv=None) -> None:
                                      bl if cfg.mean_hidden else None, progress=False)[0]
         return lambda f, n, seed: sequence_cvae.sample_utterance(model, f, w, n, seed, hop=w.n_steps)[0]
 
+    def with_speech_prior():
+        model = scoring.ensure_speech_prior(args.corpus, "speaker_AB", sz, progress=False)[0]
+        return lambda f, n, seed: speech_prior.sample_utterance(model, f, w, n, seed, hop=w.n_steps)[0]
+
     paper_model = cache.ensure_cvae(args.corpus, "speaker_AB", w, paper_cfg, tcfg, sz.batch_size, sz.beta, False)[0]
     rows = [(f"paper's CVAE, sampled: {how}", lambda f, n, seed, how=how: sample_paper(paper_model, f, w, how, n, seed))
             for how in SAMPLING]
@@ -119,7 +124,8 @@ def main(argv=None) -> None:
              ("a z per 4 frames", lambda: trained_ours(bare)),
              ("  + learned sigma", lambda: trained_ours(replace(bare, learn_sigma=True))),
              ("  + AR(1) prior", lambda: trained_ours(replace(bare, learn_sigma=True, ar_prior=True))),
-             ("  + the BLSTM's mean: ours", lambda: trained_ours(ours))]
+             ("  + the BLSTM's mean", lambda: trained_ours(ours)),
+             ("  + the speech prior: ours", with_speech_prior)]
     table = []
     print(f"{len(test)} speaker test utterances, {args.samples} samples each, {args.alternatives} true alternatives; "
           f"combined BLSTM MSE {blstm_mse:.3f}")
@@ -149,7 +155,7 @@ def markdown(record: dict) -> str:
     """The table as markdown, with how it was made."""
     lines = ["# Where the CVAE's smoothness comes from (quick corpus, speaker test utterances)", "",
              f"`{record['command']}` at commit {record['commit']}, {record['wall_s'] / 60:.1f} min (its models come "
-             f"from the checkpoint cache where they are there; training all twelve takes about 12 min on 2 cores); "
+             f"from the checkpoint cache where they are there; training the twelve takes about 12 min on 2 cores, the speech prior 40 s more); "
              f"{record['n_test']} utterances, {record['samples']} samples each, {record['alternatives']} true "
              f"alternatives. Every column but the last is a ratio to the true alternatives' (1 is right).", "",
              "| row | delta1 | delta2 | cells within 25% | speed | power > 2 Hz | spread across | spread within | "

@@ -13,7 +13,10 @@ from headpose_lib.corpus import stats
 
 TABLES = {"blstm": ("table2_blstm", "Table 2 (BLSTM)"), "prior_motion": ("table3_prior_motion", "Table 3 (prior motion)"),
           "cvae": ("table4_cvae", "Table 4 (CVAE)")}
-OURS = {"sequence_cvae": ("table4_cvae", "Table 4 with our sequence CVAE (our addition, notebook 07)")}
+OURS = {"sequence_cvae": ("table4_cvae", "Table 4 with our sequence CVAE sampled from its AR(1) prior (the step before "
+                                         "its speech prior, notebook 07)"),
+        "speech_prior": ("table4_cvae", "Table 4 with our CVAE: the sequence CVAE sampled from its speech prior (our "
+                                        "addition, notebook 07)")}
 PAPER_SETUPS = {  # which of our models fills each group of the paper's table
     "blstm": {g: g for g in stats.GROUPS},
     "prior_motion": {"speaker_A": "speaker_A", "speaker_B": "speaker_B", "listener_A": "listener_AB",
@@ -21,7 +24,7 @@ PAPER_SETUPS = {  # which of our models fills each group of the paper's table
     "cvae": {"speaker_A": "speaker_AB", "speaker_B": "speaker_AB", "listener_A": "listener_AB",
              "listener_B": "listener_AB"},
 }
-PAPER_SETUPS["sequence_cvae"] = PAPER_SETUPS["cvae"]
+PAPER_SETUPS["sequence_cvae"] = PAPER_SETUPS["speech_prior"] = PAPER_SETUPS["cvae"]
 
 
 def family_table(res: dict, family: str) -> dict | None:
@@ -139,23 +142,29 @@ def claims(res: dict) -> list[tuple[str, str, str]]:
 
 
 def cvae_goals(res: dict) -> list[tuple[str, str, str]]:
-    """Issue 14's goals for the paper's CVAE and ours, where their models and the evaluation are there."""
+    """Issue 14's goals for the paper's CVAE and ours (with its speech prior), where their models and the evaluation
+    are there; and the cells and the speed of our sequence CVAE sampled from its AR(1) prior, the step before."""
     out = []
     tables = res.get("evaluation", {}).get("tables", {})
     summary = res.get("evaluation", {}).get("summary", {})
-    for family, row in (("cvae", "CVAE"), ("sequence_cvae", "CVAE (ours)")):
-        t, true = family_table(res, family), tables.get("test_true_alternative")
-        if not t or not true or not all(row in summary.get(r, {}) for r in ("speaker", "listener")):
+    true = tables.get("test_true_alternative")
+    for family, row, name in (("cvae", "CVAE", "the paper's CVAE"), ("sequence_cvae", None, "our sequence CVAE sampled "
+                              "from its AR(1) prior (the step before)"), ("speech_prior", "CVAE (ours)", "our CVAE (speech prior)")):
+        t = family_table(res, family)
+        if not t or not true or not all("true alternative" in summary.get(r, {}) for r in ("speaker", "listener")):
             continue
-        name = "the paper's CVAE" if family == "cvae" else "our sequence CVAE"
+        if row is not None and not all(row in summary[r] for r in ("speaker", "listener")):
+            continue
         r = stats.ratio_table(t, true)  # (4 groups, 2 deltas, 3 axes) sample / true alternative
         n_ok = int((np.abs(r - 1) <= 0.25).sum())
         out.append((f"Issue 14, {name}: delta statistics within 25% of the true alternatives' in at least 16 of 24 "
                     "cells", verdict_of(n_ok >= 16), f"{n_ok} of 24 cells; median ratio {np.median(r):.2f}"))
-        speed = {role: summary[role][row]["speed deg/s"]["value"] / summary[role]["true alternative"]["speed deg/s"]["value"]
-                 for role in ("speaker", "listener")}
+        speed = {role: (summary[role][row]["speed deg/s"]["value"] if row else model_speed(res, family, f"{role}_AB"))
+                 / summary[role]["true alternative"]["speed deg/s"]["value"] for role in ("speaker", "listener")}
         out.append((f"Issue 14, {name}: speed within 25% of the truth's", verdict_of(all(abs(v - 1) <= 0.25 for v in
                     speed.values())), ", ".join(f"{k} {v:.2f} of the true alternatives'" for k, v in speed.items())))
+        if row is None:
+            continue
         spread = {role: summary[role][row]["spread / true"]["value"] for role in ("speaker", "listener")}
         out.append((f"Issue 14, {name}: spread across samples 0.75-1.33 of the true spread",
                     verdict_of(all(0.75 <= v <= 1.33 for v in spread.values())),
@@ -171,6 +180,12 @@ def cvae_goals(res: dict) -> list[tuple[str, str, str]]:
                         verdict_of(all(v <= 1.15 for v in ratios.values())),
                         ", ".join(f"{k} {v:.2f} of blstm/{k}" for k, v in ratios.items())))
     return out
+
+
+def model_speed(res: dict, family: str, setup: str) -> float:
+    """A model's mean speed in deg/s over its test utterances, from its groups (one sample per utterance)."""
+    groups = [g for g in res["models"][f"{family}/{setup}"]["test"]["groups"].values() if "speed_deg_s" in g]
+    return sum(g["speed_deg_s"] * g["n_test"] for g in groups) / sum(g["n_test"] for g in groups)
 
 
 def verdict_of(ok: bool) -> str:
@@ -252,7 +267,14 @@ The speaker BLSTMs of Table 2 (speaker_A, speaker_B, speaker_AB) have 64 units p
 at 1.20, 1.13 and 1.15 times the best achievable error, while the causal speaker models with 64 units in one
 direction reached 1.13-1.14 on speaker_A, which pointed at the width. A combined speaker epoch at 64 units takes
 about 50 s on two cores (30-38 s a single-actor one), well within the budget; the table has the 64-unit models'
-figures. Our sequence CVAE keeps its 32-unit combined BLSTM as its mean path."""
+figures. Our sequence CVAE keeps its 32-unit combined BLSTM as its mean path.
+
+Our CVAE's speech prior (notebook 07; `speech_prior/speaker_AB` and `speech_prior/listener_AB`) is fitted after
+its sequence CVAE, which it holds frozen, on the same training windows with the same protocol and batch: a
+32-unit BLSTM over the features and a 32-unit LSTM over the segments. The sequence CVAE's rows are those of
+its AR(1) prior, kept as the step before; the summary's "CVAE (ours)" row and issue 14's goals for ours are
+the speech prior's. `bench/bench_prior_gap.py` (results/cvae_diagnosis/prior_gap.md, validation utterances)
+measures what the AR(1) prior left out."""
 
 
 SUMMARY_METRICS = ("MSE / floor", "mismatch / MSE", "FD d1 / true", "speed deg/s", "stats |log|", "spread / true", "coupling")

@@ -24,7 +24,9 @@ in notebook 07 (`bench/bench_cvae_smoothness.py`):
 Objective per window with S segments: -log P(x | z, c) + beta * sum_s KL(Q(z_s | x) || P(z_s | z_(s-1))),
 with z_(s-1) the sampled previous latent. Sampling draws one AR(1) sequence per sample on the utterance's own
 time line; every window reads its stretch of it, so overlapping windows and the k span predictions of a
-frame see the same latent, and the windows are joined as for the BLSTM (Figure 8).
+frame see the same latent, and the windows are joined as for the BLSTM (Figure 8). Those AR(1) draws are
+smoother than the encoder's codes and blind to the speech; `speech_prior.py` fits, after training, a prior
+over the latent sequence that hears the speech, and our CVAE's samples draw their latents from it.
 """
 
 from __future__ import annotations

@@ -21,7 +21,8 @@ TOY = paper.PaperConfig(n_steps=32, span_k=3, train_hop=16, n_hidden=8, speaker_
 
 @pytest.fixture(scope="module")
 def toy_run(tmp_path_factory):
-    """A whole run on a small corpus: 11 toy models, our 2 CVAEs and 10 causal ones, their scores, evaluation and report."""
+    """A whole run on a small corpus: 11 toy models, our 2 CVAEs and their 2 speech priors, 10 causal ones, their
+    scores, evaluation and report."""
     root = tmp_path_factory.mktemp("paper")
     corpus = generate(root / "corpus", Profile("toy", n_sessions=8, utterances_per_session=10), seed=5)
     out = root / "results"
@@ -32,13 +33,14 @@ def toy_run(tmp_path_factory):
 def test_every_model_is_trained_scored_and_shipped(toy_run):
     corpus, out, res = toy_run
     assert sorted(res["models"]) == sorted(f"{f}/{s}" for f, s in paper.MODELS + paper.OURS + paper.LIVE)
-    assert len(paper.MODELS) == 11 and len(paper.OURS) == 2 and len(paper.LIVE) == 10
+    assert len(paper.MODELS) == 11 and len(paper.OURS) == 4 and len(paper.LIVE) == 10
     for key, e in res["models"].items():
         assert e["settings"] == TOY.training_settings(e["family"], e["setup"]) and e["wall_s"] > 0 and e["epochs"] == 1
         assert ("speaker_blstm_hidden" in e["settings"]) == (key in ("blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB"))
         assert e["corpus_fingerprint"] == res["corpus"]["fingerprint"] and len(e["code_fingerprint"]) == 16
         # our families' fingerprints add their own modules
-        code = paper.LIVE_CODE if key.startswith("causal_L") else paper.OURS_CODE if key.startswith("sequence") else paper.CODE
+        code = paper.LIVE_CODE if e["family"].startswith("causal_L") else {
+            "sequence_cvae": paper.OURS_CODE, "speech_prior": paper.PRIOR_CODE}.get(e["family"], paper.CODE)
         assert e["code_fingerprint"] == paper.code_fingerprint(code)
         shipped = load_checkpoint(out / e["checkpoint"])
         assert shipped["optimizer"] is None and "rng" not in shipped
@@ -66,7 +68,7 @@ def test_the_numbers_are_the_shipped_models(toy_run):
             assert t["over_floor_blind_to_bob_side"] == pytest.approx(t["mse"] / t["floor_blind_to_bob_side_mse"])
         else:
             assert "over_floor_blind_to_bob_side" not in t
-        if e["family"] in ("cvae", "sequence_cvae"):  # one sample is a draw; the mean of the samples is the CVAE's prediction under MSE
+        if e["family"] in ("cvae", "sequence_cvae", "speech_prior"):  # one sample is a draw; their mean, the prediction
             ms = t["mean_of_samples"]
             assert ms["n_samples"] == TOY.n_samples and ms["mse_ci"][0] <= ms["mse"] <= ms["mse_ci"][1]
             assert ms["over_mean_pose"] == pytest.approx(ms["mse"] / t["mean_pose_mse"])
@@ -83,7 +85,8 @@ def test_the_evaluation_and_report_are_written(toy_run):
     report = (out / "REPORT.md").read_text()
     assert "## The paper's claims at this scale" in report and "| claim |" in report
     scored_cvae = [k for k, e in res["models"].items() if e["family"] == "cvae" and "mse" in e["test"]]
-    assert "CVAE (ours)" in ev["summary"]["speaker"] and "Issue 14, our sequence CVAE" in report
+    assert "CVAE (ours)" in ev["summary"]["speaker"] and "Issue 14, our CVAE (speech prior)" in report
+    assert "Issue 14, our sequence CVAE sampled from its AR(1) prior" in report and "Table 4 with our CVAE" in report
     for k in scored_cvae:  # its own row, and the claims read the mean of its samples
         assert f"| {k} (mean of {TOY.n_samples} samples) |" in report and f"{k} (mean of samples)" in report
     assert "conditional mean" in ev["summary"]["speaker"] and "mismatch / MSE" in ev["summary"]["speaker"]["BLSTM"]
@@ -143,19 +146,20 @@ def test_predict_takes_a_short_name(toy_run, tmp_path, monkeypatch, capsys):
     assert (tmp_path / "head.npz").is_file()
     from headpose_lib.app.export import read_motion_samples
     picked = {}
-    for name, model in (("default", []), ("ours", ["--model", "paper:sequence_cvae/listener_AB"]),
+    for name, model in (("default", []), ("ours", ["--model", "paper:speech_prior/listener_AB"]),
+                        ("AR(1)", ["--model", "paper:sequence_cvae/listener_AB"]),
                         ("paper", ["--model", "paper:cvae/listener_AB"])):  # samples come from our CVAE by default
         assert main(["predict", str(wav), *model, "--role", "listener", "--samples", "2",
                      "--out", str(tmp_path / f"{name}.npz"), "--quiet"]) == 0
         picked[name] = read_motion_samples(tmp_path / f"{name}.npz")
     assert picked["default"].shape[0] == 2 and np.array_equal(picked["default"], picked["ours"])
-    assert not np.allclose(picked["default"], picked["paper"])
+    assert not np.allclose(picked["default"], picked["paper"]) and not np.allclose(picked["default"], picked["AR(1)"])
     assert main(["predict", str(wav), "--role", "speaker", "--out", str(tmp_path / "one.npz"), "--quiet"]) == 0
     np.testing.assert_array_equal(read_motion_samples(tmp_path / "one.npz"), read_motion_samples(tmp_path / "head.npz"))
     # our CVAE of a role not shipped yet: the default samples the paper's CVAE instead, and says so
     monkeypatch.setattr(paper, "RESULTS", tmp_path / "partial")
     shutil.copytree(out, tmp_path / "partial")
-    (tmp_path / "partial" / "models" / "sequence_cvae-listener_AB.pt").unlink()
+    (tmp_path / "partial" / "models" / "speech_prior-listener_AB.pt").unlink()
     assert main(["predict", str(wav), "--role", "listener", "--samples", "2", "--out", str(tmp_path / "fb.npz"), "--quiet"]) == 0
     assert "not shipped yet" in capsys.readouterr().err
     np.testing.assert_array_equal(read_motion_samples(tmp_path / "fb.npz"), picked["paper"])

@@ -11,7 +11,9 @@ import torch
 from headpose_lib.app.cli import main
 from headpose_lib.app.export import read_motion, read_motion_samples
 from headpose_lib.core.conventions import n_frames_for
-from headpose_lib.models import blstm, cvae, prior_motion, sequence_cvae
+from dataclasses import asdict
+
+from headpose_lib.models import blstm, cvae, prior_motion, sequence_cvae, speech_prior
 from headpose_lib.training.checkpoint import save_checkpoint
 
 SR = 22050  # not the corpus rate: predict must resample
@@ -23,6 +25,9 @@ MODELS = {
     "cvae": (cvae.CVAE(cvae.CVAEConfig(n_hidden=4, n_layers=1, n_encoder_hidden=4, span_k=3)), {"n_steps": 32, "span_k": 3}),
     "sequence_cvae": (sequence_cvae.SequenceCVAE(sequence_cvae.SequenceCVAEConfig(
         n_hidden=4, n_layers=1, n_encoder_hidden=4, span_k=3, mean_hidden=4, mean_layers=1)), {"n_steps": 32, "span_k": 3}),
+    "speech_prior": (speech_prior.SpeechPriorCVAE(speech_prior.SpeechPriorConfig(cvae=asdict(sequence_cvae.SequenceCVAEConfig(
+        n_hidden=4, n_layers=1, n_encoder_hidden=4, span_k=3, mean_hidden=4, mean_layers=1)), n_hidden=4)),
+        {"n_steps": 32, "span_k": 3}),
 }
 
 
@@ -74,7 +79,7 @@ def test_blstm_csv_has_a_row_per_frame_at_59_94_fps(ckpts, speech, tmp_path, cap
     np.testing.assert_allclose(read_motion(out), degrees, atol=2e-5)  # the file holds the model's output in degrees
 
 
-@pytest.mark.parametrize("family", ["cvae", "sequence_cvae"])
+@pytest.mark.parametrize("family", ["cvae", "sequence_cvae", "speech_prior"])
 def test_cvae_samples_are_reproducible_from_the_seed(family, ckpts, speech, tmp_path, capsys):
     paths = [tmp_path / f"{n}.npz" for n in ("a", "b", "c")]
     for p, s in zip(paths, (5, 5, 6)):
