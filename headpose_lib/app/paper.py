@@ -151,8 +151,11 @@ def lookahead_of(family: str) -> int | None:
     return int(family[len("causal_L"):]) if family.startswith("causal_L") else None
 
 
-def train_model(corpus, family: str, setup: str, cfg: PaperConfig, progress: bool = True):
-    """One model of the run, trained (or resumed, or loaded) through the checkpoint cache."""
+def train_model(corpus, family: str, setup: str, cfg: PaperConfig, progress: bool = True, base=None):
+    """One model of the run, trained (or resumed, or loaded) through the checkpoint cache.
+
+    base: for a speech prior, the (model, checkpoint) of the sequence CVAE it is fitted to; None trains that first.
+    """
     tcfg = cfg.train_config()
     if lookahead_of(family) is not None:  # as many units as the BLSTM's two directions together
         w = WindowConfig(n_steps=cfg.n_steps, span_k=1, hop=cfg.train_hop)
@@ -170,9 +173,9 @@ def train_model(corpus, family: str, setup: str, cfg: PaperConfig, progress: boo
                                              n_encoder_hidden=cfg.n_encoder_hidden, span_k=cfg.span_k,
                                              mean_hidden=cfg.n_hidden, mean_layers=cfg.n_layers)
         return ensure_sequence_cvae(corpus, setup, w, m, tcfg, cfg.batch_size, cfg.beta, mean, progress)
-    if family == "speech_prior":  # fitted to the codes of the setup's sequence CVAE (trained first, or loaded)
-        return ensure_speech_prior(corpus, setup, train_model(corpus, "sequence_cvae", setup, cfg, progress), cfg.n_hidden,
-                                   tcfg, cfg.batch_size, progress)
+    if family == "speech_prior":  # fitted to the codes of the setup's sequence CVAE (given, else trained first or loaded)
+        return ensure_speech_prior(corpus, setup, base or train_model(corpus, "sequence_cvae", setup, cfg, progress),
+                                   cfg.n_hidden, tcfg, cfg.batch_size, progress)
     if family == "prior_motion":
         w = WindowConfig(n_steps=cfg.n_steps, span_k=1, hop=cfg.train_hop)
         m = PriorMotionConfig(n_hidden=cfg.n_hidden, n_layers=cfg.n_layers, n_motion_hidden=cfg.n_motion_hidden,
@@ -198,6 +201,17 @@ def ship(ckpt_path: Path, target: Path) -> Path:
 def model_path(out: Path, family: str, setup: str) -> Path:
     """Where a shipped model lives."""
     return out / "models" / f"{family}-{setup}.pt"
+
+
+def shipped_model(out: Path, family: str, setup: str, run_folder: str):
+    """A shipped model and its checkpoint, whose path names the run folder it was trained in.
+
+    What is fitted to a committed model (a speech prior to its CVAE) reads these weights, the ones the
+    evaluation scores, so that a fresh clone need not train the model again; the run folder keys the fit.
+    """
+    model, ckpt = cache.load_model(model_path(out, family, setup))
+    ckpt["path"] = str(Path(run_folder) / "best.pt")
+    return model, ckpt
 
 
 def resolve_model(name: str, out: Path | None = None, lookahead: int | None = None) -> Path:
@@ -277,8 +291,11 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
         left = len([m for m in todo if not current(*m)])
         eta = (time.perf_counter() - t_run) / done * left if done else None
         print(f"== {key}: training ({left} models to go" + (f", about {eta / 60:.0f} min left)" if eta else ")"), flush=True)
+        base = None
+        if family == "speech_prior" and current("sequence_cvae", setup):  # the committed CVAE, not trained again
+            base = shipped_model(out, "sequence_cvae", setup, res["models"][f"sequence_cvae/{setup}"]["run_folder"])
         t0 = time.perf_counter()
-        _, ckpt = train_model(root, family, setup, cfg, progress)
+        _, ckpt = train_model(root, family, setup, cfg, progress, base)
         wall = time.perf_counter() - t0
         ship(Path(ckpt["path"]), path)
         h = ckpt["history"]

@@ -143,42 +143,48 @@ def claims(res: dict) -> list[tuple[str, str, str]]:
 
 def cvae_goals(res: dict) -> list[tuple[str, str, str]]:
     """Issue 14's goals for the paper's CVAE and ours (with its speech prior), where their models and the evaluation
-    are there; and the cells and the speed of our sequence CVAE sampled from its AR(1) prior, the step before."""
+    are there; and the cells and the speed of our sequence CVAE sampled from its AR(1) prior, the step before.
+
+    A role whose model has not landed yet leaves its goals "not measured", with the other role's figures."""
     out = []
     tables = res.get("evaluation", {}).get("tables", {})
     summary = res.get("evaluation", {}).get("summary", {})
     true = tables.get("test_true_alternative")
+    roles = ("speaker", "listener")
+    if not true or not all("true alternative" in summary.get(r, {}) for r in roles):
+        return out
     for family, row, name in (("cvae", "CVAE", "the paper's CVAE"), ("sequence_cvae", None, "our sequence CVAE sampled "
                               "from its AR(1) prior (the step before)"), ("speech_prior", "CVAE (ours)", "our CVAE (speech prior)")):
-        t = family_table(res, family)
-        if not t or not true or not all("true alternative" in summary.get(r, {}) for r in ("speaker", "listener")):
+        have = [r for r in roles if f"{family}/{r}_AB" in res["models"] and (row is None or row in summary[r])]
+        if not have:
             continue
-        if row is not None and not all(row in summary[r] for r in ("speaker", "listener")):
-            continue
-        r = stats.ratio_table(t, true)  # (4 groups, 2 deltas, 3 axes) sample / true alternative
+
+        def verdict(ok: bool) -> str:
+            return verdict_of(ok) if len(have) == len(roles) else f"not measured ({' and '.join(set(roles) - set(have))} " \
+                                                                  f"model not landed yet)"
+        ratios = {g: np.array([res["models"][f"{family}/{PAPER_SETUPS[family][g]}"]["test"]["groups"][g]["table"][d]
+                               for d in ("delta1", "delta2")]) / np.array([true[g]["delta1"], true[g]["delta2"]])
+                  for g in stats.GROUPS if g.split("_")[0] in have}  # group -> (2 deltas, 3 axes) sample / true
+        r = np.stack(list(ratios.values()))
         n_ok = int((np.abs(r - 1) <= 0.25).sum())
         out.append((f"Issue 14, {name}: delta statistics within 25% of the true alternatives' in at least 16 of 24 "
-                    "cells", verdict_of(n_ok >= 16), f"{n_ok} of 24 cells; median ratio {np.median(r):.2f}"))
+                    "cells", verdict(n_ok >= 16), f"{n_ok} of {r.size} cells; median ratio {np.median(r):.2f}"))
         speed = {role: (summary[role][row]["speed deg/s"]["value"] if row else model_speed(res, family, f"{role}_AB"))
-                 / summary[role]["true alternative"]["speed deg/s"]["value"] for role in ("speaker", "listener")}
-        out.append((f"Issue 14, {name}: speed within 25% of the truth's", verdict_of(all(abs(v - 1) <= 0.25 for v in
+                 / summary[role]["true alternative"]["speed deg/s"]["value"] for role in have}
+        out.append((f"Issue 14, {name}: speed within 25% of the truth's", verdict(all(abs(v - 1) <= 0.25 for v in
                     speed.values())), ", ".join(f"{k} {v:.2f} of the true alternatives'" for k, v in speed.items())))
         if row is None:
             continue
-        spread = {role: summary[role][row]["spread / true"]["value"] for role in ("speaker", "listener")}
+        spread = {role: summary[role][row]["spread / true"]["value"] for role in have}
         out.append((f"Issue 14, {name}: spread across samples 0.75-1.33 of the true spread",
-                    verdict_of(all(0.75 <= v <= 1.33 for v in spread.values())),
+                    verdict(all(0.75 <= v <= 1.33 for v in spread.values())),
                     ", ".join(f"{k} {v:.2f}" for k, v in spread.items())))
-        ratios = {}
-        for setup in ("speaker_AB", "listener_AB"):
-            e, b = res["models"].get(f"{family}/{setup}"), res["models"].get(f"blstm/{setup}")
-            if e and b and "mean_of_samples" in e["test"] and "mse" in b["test"]:
-                ratios[setup] = e["test"]["mean_of_samples"]["mse"] / b["test"]["mse"]
-        if ratios:
-            n = res["models"][f"{family}/speaker_AB"]["test"]["mean_of_samples"]["n_samples"]
-            out.append((f"Issue 14, {name}: the mean of {n} samples within 1.15 times the BLSTM's MSE",
-                        verdict_of(all(v <= 1.15 for v in ratios.values())),
-                        ", ".join(f"{k} {v:.2f} of blstm/{k}" for k, v in ratios.items())))
+        mean = {f"{role}_AB": res["models"][f"{family}/{role}_AB"]["test"]["mean_of_samples"]["mse"]
+                / res["models"][f"blstm/{role}_AB"]["test"]["mse"] for role in have}
+        n = res["models"][f"{family}/{have[0]}_AB"]["test"]["mean_of_samples"]["n_samples"]
+        out.append((f"Issue 14, {name}: the mean of {n} samples within 1.15 times the BLSTM's MSE",
+                    verdict(all(v <= 1.15 for v in mean.values())),
+                    ", ".join(f"{k} {v:.2f} of blstm/{k}" for k, v in mean.items())))
     return out
 
 
