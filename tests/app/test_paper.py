@@ -120,6 +120,29 @@ def test_a_current_model_is_not_trained_again(toy_run, tmp_path):
     assert again == {"blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB"}
 
 
+def test_a_speech_prior_is_fitted_to_the_committed_cvae(toy_run, tmp_path):
+    """A fresh clone has no checkpoint cache: the speech prior reads the shipped CVAE, which is not trained again."""
+    from headpose_lib.models import speech_prior
+    corpus, out, res = toy_run
+    fresh, copy = tmp_path / "corpus", tmp_path / "results"
+    shutil.copytree(corpus, fresh, ignore=shutil.ignore_patterns("checkpoints"))
+    shutil.copytree(out, copy)
+    landed = paper.load_results(copy)
+    for s in speech_prior.SETUPS:  # the priors not landed yet
+        del landed["models"][f"speech_prior/{s}"]
+        (copy / "models" / f"speech_prior-{s}.pt").unlink()
+    paper.save_results(landed, copy)
+    again = paper.run(fresh, copy, TOY, only=[f"speech_prior/{s}" for s in speech_prior.SETUPS], evaluate=False,
+                      progress=False)
+    assert sorted(p.name for p in (fresh / "derived" / "checkpoints").iterdir()) == ["speech_prior"]
+    for s in speech_prior.SETUPS:
+        cvae_entry = res["models"][f"sequence_cvae/{s}"]
+        prior = load_checkpoint(copy / again["models"][f"speech_prior/{s}"]["checkpoint"])
+        shipped = load_checkpoint(copy / cvae_entry["checkpoint"])
+        assert prior["extra"]["cvae"] == cvae_entry["run_folder"]  # keyed as a prior fitted from the cache is
+        assert all(torch.equal(prior["state_dict"][f"cvae.{k}"], v) for k, v in shipped["state_dict"].items())
+
+
 def test_short_model_names(toy_run, tmp_path):
     corpus, out, res = toy_run
     assert paper.resolve_model("paper:speaker_A", out) == out / "models" / "blstm-speaker_A.pt"
