@@ -22,8 +22,6 @@ import json
 import time
 from pathlib import Path
 
-import torch
-
 from headpose_lib.app.paper import RESULTS, commit, model_path
 from headpose_lib.core.atomic import write_text
 from headpose_lib.core.paths import REPO_ROOT
@@ -31,9 +29,9 @@ from headpose_lib.corpus.load import load_corpus
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.evaluation import sampling
 from headpose_lib.evaluation.recombination import paper_hop
-from headpose_lib.evaluation.scoring import fit_length, group_of
+from headpose_lib.evaluation.scoring import group_of
 from headpose_lib.features.store import ensure_features
-from headpose_lib.models import sequence_cvae, speech_prior
+from headpose_lib.models import speech_prior
 from headpose_lib.models.registry import setup_utterances
 from headpose_lib.models.windows import WindowConfig
 from headpose_lib.synthetic import truth
@@ -61,14 +59,7 @@ def main() -> None:
         hop = paper_hop(w)
         val = [u for u in setup_utterances(split.of("val"), setup) if prepared.usable(u, role)][:args.utterances]
         alts = truth.alternatives_by_utterance(corpus, prepared, val, role, args.alternatives)
-        own = {u.utt_id: speech_prior.utterance_codes(model, store.utterance(u), prepared.track(u, role), w)[0] for u in val}
-        other = {u.utt_id: torch.from_numpy(fit_length(own[v.utt_id].numpy(), u.n_frames)) for u, v in zip(val, val[1:] + val[:1])}
-        kinds = {"its own codes": lambda u, i: sequence_cvae.sample_utterance(
-                     model, store.utterance(u), w, z=own[u.utt_id].expand(args.samples, -1, -1), hop=hop)[0],
-                 "another utterance's codes": lambda u, i: sequence_cvae.sample_utterance(
-                     model, store.utterance(u), w, z=other[u.utt_id].expand(args.samples, -1, -1), hop=hop)[0],
-                 "AR(1) prior": lambda u, i: sequence_cvae.sample_utterance(model, store.utterance(u), w, args.samples,
-                                                                           1000 + i, hop=hop)[0]}
+        kinds = sampling.code_samplers(model, store, prepared, val, role, w, hop, args.samples, 1000)
         prior_path = model_path(RESULTS, "speech_prior", setup)
         if prior_path.is_file():
             prior = load_model(prior_path)[0]

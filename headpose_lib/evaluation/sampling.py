@@ -61,3 +61,27 @@ def sample_figures(samples: list[np.ndarray], alternatives: list[np.ndarray], re
                             / np.mean([metrics.pairwise_distance(a) for a in alternatives])),
             "within": within_spread(first) / within_spread(true),
             "mean_mse": float(sum(((s.mean(0) - t) ** 2).sum() for s, t in zip(samples, recorded)) / (3 * frames))}
+
+
+def code_samplers(model, store, prepared, utterances, role: str, w, hop: int, n_samples: int, seed: int) -> dict:
+    """Our sequence CVAE decoding three kinds of latents, name -> sample(u, i) -> (n_samples, T, 3) (notebook 07).
+
+    `its own codes`: the encoder's codes of u's recording (the decoder's best, no prediction); `another
+    utterance's codes`: those of the next utterance in the list, fitted to u's length (real codes, wrong speech);
+    `AR(1) prior`: draws of the CVAE's own prior, seeded by seed + i.
+    """
+    import torch
+
+    from headpose_lib.evaluation.scoring import fit_length
+    from headpose_lib.models import sequence_cvae, speech_prior
+    own = {u.utt_id: speech_prior.utterance_codes(model, store.utterance(u), prepared.track(u, role), w)[0]
+           for u in utterances}  # (T, L) each
+    other = {u.utt_id: torch.from_numpy(fit_length(own[v.utt_id].numpy(), u.n_frames))
+             for u, v in zip(utterances, utterances[1:] + utterances[:1])}
+
+    def decode(codes):
+        return lambda u, i: sequence_cvae.sample_utterance(model, store.utterance(u), w, z=codes[u.utt_id].expand(
+            n_samples, -1, -1), hop=hop)[0]
+    return {"its own codes": decode(own), "another utterance's codes": decode(other),
+            "AR(1) prior": lambda u, i: sequence_cvae.sample_utterance(model, store.utterance(u), w, n_samples, seed + i,
+                                                                      hop=hop)[0]}
