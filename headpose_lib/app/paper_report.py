@@ -168,7 +168,9 @@ def cvae_goals(res: dict) -> list[tuple[str, str, str]]:
         r = np.stack(list(ratios.values()))
         n_ok = int((np.abs(r - 1) <= 0.25).sum())
         out.append((f"Issue 14, {name}: delta statistics within 25% of the true alternatives' in at least 16 of 24 "
-                    "cells", verdict(n_ok >= 16), f"{n_ok} of {r.size} cells; median ratio {np.median(r):.2f}"))
+                    "cells", verdict(n_ok >= 16), f"{n_ok} of {r.size} cells; median ratio {np.median(r):.2f}; ratios "
+                    "(delta 1 then delta 2, x y z) " + ", ".join(f"{g} " + " / ".join(" ".join(f"{v:.3f}" for v in d)
+                                                                                    for d in a) for g, a in ratios.items())))
         speed = {role: (summary[role][row]["speed deg/s"]["value"] if row else model_speed(res, family, f"{role}_AB"))
                  / summary[role]["true alternative"]["speed deg/s"]["value"] for role in have}
         out.append((f"Issue 14, {name}: speed within 25% of the truth's", verdict(all(abs(v - 1) <= 0.25 for v in

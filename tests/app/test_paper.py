@@ -128,7 +128,7 @@ def test_a_speech_prior_is_fitted_to_the_committed_cvae(toy_run, tmp_path):
     shutil.copytree(corpus, fresh, ignore=shutil.ignore_patterns("checkpoints"))
     shutil.copytree(out, copy)
     landed = paper.load_results(copy)
-    for s in speech_prior.SETUPS:  # the priors not landed yet
+    for s in speech_prior.SETUPS:  # as if the priors had not landed yet
         del landed["models"][f"speech_prior/{s}"]
         (copy / "models" / f"speech_prior-{s}.pt").unlink()
     paper.save_results(landed, copy)
