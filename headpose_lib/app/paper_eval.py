@@ -125,6 +125,8 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
                             if blind is not None else None,
                             "speed_deg_s": float(np.mean([np.linalg.norm(metrics.velocity(p[0] * prepared.std), axis=1).mean()
                                                           for p in preds]))}
+        if family in SAMPLERS:  # the Table of sample j of every utterance, j = 0 .. S - 1 (issue 14's replicates)
+            out["groups"][g]["replicate_tables"] = replicate_tables(g, preds)
         if family in SAMPLERS and alts is not None:
             out["groups"][g]["spread_over_true"] = float(np.mean([metrics.pairwise_distance(p) / metrics.pairwise_distance(a)
                                                                   for p, a in zip(preds, alts)]))
@@ -165,11 +167,18 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
     return out
 
 
+def replicate_tables(group: str, draws: list[np.ndarray]) -> list[list[list[float]]]:
+    """[delta1, delta2] of Table 1 of draw j of every utterance (each (S, T, 3)), j = 0 .. S - 1."""
+    return [[t["delta1"], t["delta2"]] for t in (stats.table1({group: [d[j] for d in draws]})[group]
+                                                 for j in range(min(len(d) for d in draws)))]
+
+
 def recorded_tables(root, prepared, split, k: int) -> dict:
     """Table 1 of the whole corpus, of the recorded test utterances, and of the conditional mean on them."""
     corpus = load_corpus(root)
     out = {"corpus": stats.table1(prepared.groups(norm="global")), "test_recorded": {}, "test_conditional_mean": {},
-           "test_conditional_mean_blind_to_bob_side": {}, "test_true_alternative": {}, "n_test": {}}
+           "test_conditional_mean_blind_to_bob_side": {}, "test_true_alternative": {},
+           "test_true_alternative_replicates": {}, "n_test": {}}
     for g in stats.GROUPS:
         role = g.split("_")[0]
         test = [u for u in setup_utterances(split.of("test"), g) if prepared.usable(u, role)]
@@ -181,6 +190,7 @@ def recorded_tables(root, prepared, split, k: int) -> dict:
             alts = alternatives(corpus, prepared, test, g, k)
             out["test_conditional_mean"].update(stats.table1({g: [a.mean(0) for a in alts]}))
             out["test_true_alternative"].update(stats.table1({g: [a[0] for a in alts]}))
+            out["test_true_alternative_replicates"][g] = replicate_tables(g, alts)  # alternative j, j = 0 .. k - 1
             blind = parity_blind(corpus, prepared, test, g, k) if role == "speaker" else alts
             out["test_conditional_mean_blind_to_bob_side"].update(stats.table1({g: [a.mean(0) for a in blind]}))
     return out

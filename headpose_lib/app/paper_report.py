@@ -10,6 +10,7 @@ from headpose_lib.core.atomic import atomic_path, write_text
 from headpose_lib.core.conventions import AXES
 from headpose_lib.core.paper import load_paper_tables
 from headpose_lib.corpus import stats
+from headpose_lib.evaluation import sampling
 
 TABLES = {"blstm": ("table2_blstm", "Table 2 (BLSTM)"), "prior_motion": ("table3_prior_motion", "Table 3 (prior motion)"),
           "cvae": ("table4_cvae", "Table 4 (CVAE)")}
@@ -166,11 +167,12 @@ def cvae_goals(res: dict) -> list[tuple[str, str, str]]:
                                for d in ("delta1", "delta2")]) / np.array([true[g]["delta1"], true[g]["delta2"]])
                   for g in stats.GROUPS if g.split("_")[0] in have}  # group -> (2 deltas, 3 axes) sample / true
         r = np.stack(list(ratios.values()))
-        n_ok = int((np.abs(r - 1) <= 0.25).sum())
+        n_ok = sampling.cells_within(r)
         out.append((f"Issue 14, {name}: delta statistics within 25% of the true alternatives' in at least 16 of 24 "
                     "cells", verdict(n_ok >= 16), f"{n_ok} of {r.size} cells; median ratio {np.median(r):.2f}; ratios "
                     "(delta 1 then delta 2, x y z) " + ", ".join(f"{g} " + " / ".join(" ".join(f"{v:.3f}" for v in d)
-                                                                                    for d in a) for g, a in ratios.items())))
+                                                                                    for d in a) for g, a in ratios.items())
+                    + replicate_note(res, family, have)))
         speed = {role: (summary[role][row]["speed deg/s"]["value"] if row else model_speed(res, family, f"{role}_AB"))
                  / summary[role]["true alternative"]["speed deg/s"]["value"] for role in have}
         out.append((f"Issue 14, {name}: speed within 25% of the truth's", verdict(all(abs(v - 1) <= 0.25 for v in
@@ -188,6 +190,23 @@ def cvae_goals(res: dict) -> list[tuple[str, str, str]]:
                     verdict(all(v <= 1.15 for v in mean.values())),
                     ", ".join(f"{k} {v:.2f} of blstm/{k}" for k, v in mean.items())))
     return out
+
+
+def replicate_note(res: dict, family: str, have: list[str]) -> str:
+    """The cell count for sample j against true alternative j over every replicate j, and two true draws' count."""
+    true = res["evaluation"]["tables"].get("test_true_alternative_replicates", {})
+    groups = [g for g in stats.GROUPS if g.split("_")[0] in have]
+    mine = {g: res["models"][f"{family}/{PAPER_SETUPS[family][g]}"]["test"]["groups"][g].get("replicate_tables")
+            for g in groups}
+    if not all(mine.values()) or not all(g in true for g in groups):
+        return ""  # results.json from before the replicates were recorded
+    n = min(min(len(mine[g]), len(true[g])) for g in groups)
+    counts = [sampling.cells_within([np.array(mine[g][j]) / np.array(true[g][j]) for g in groups]) for j in range(n)]
+    ceiling = [sampling.cells_within([np.array(true[g][(j + 1) % n]) / np.array(true[g][j]) for g in groups])
+               for j in range(n)]
+    return (f"; over {n} replicates (sample j against true alternative j) {min(counts)}-{max(counts)} cells, median "
+            f"{np.median(counts):g}, at least 16 in {sum(c >= 16 for c in counts)} of {n}; one true alternative against "
+            f"another: {min(ceiling)}-{max(ceiling)} cells")
 
 
 def model_speed(res: dict, family: str, setup: str) -> float:

@@ -3,7 +3,8 @@
 For a set of test utterances, given each one's samples (S, T, 3), the generator's K true alternatives
 (K, T, 3) and the recorded track (T, 3), all normalised:
 - `cells`: the Table 1 cells of the first sample of each utterance over those of the first alternative,
-  by group (speaker_A ... listener_B), and how many lie within 25%;
+  by group (speaker_A ... listener_B), and how many lie within 25%; `replicates`: that count for sample j
+  against alternative j, j = 0, 1, ..., so that one draw's luck shows (`replicate_cells`);
 - `speed`: the mean angular speed in deg/s over the alternatives'; `above_2hz`: the share of power above
   2 Hz over the alternatives';
 - `across`: the spread across samples (mean pairwise RMS distance) over the alternatives'; `within`: each
@@ -36,15 +37,35 @@ def fast_share(tracks, deg: np.ndarray, hz: float = 2.0) -> float:
     return float(figures.energy_above(*figures.power_spectrum([t * deg for t in tracks]), hz).mean())
 
 
-def cell_ratios(samples: list[np.ndarray], alternatives: list[np.ndarray], groups: list[str]) -> dict[str, np.ndarray]:
-    """group -> (2 deltas, 3 axes) Table 1 cells of the first samples over those of the first alternatives."""
+def cell_ratios(samples: list[np.ndarray], alternatives: list[np.ndarray], groups: list[str], j: int = 0,
+                jt: int | None = None) -> dict[str, np.ndarray]:
+    """group -> (2 deltas, 3 axes) Table 1 cells of the samples j over those of the alternatives jt (default j)."""
+    jt = j if jt is None else jt
     out = {}
     for g in dict.fromkeys(groups):
-        mine = [s[0] for s, h in zip(samples, groups) if h == g]
-        true = [a[0] for a, h in zip(alternatives, groups) if h == g]
+        mine = [s[j] for s, h in zip(samples, groups) if h == g]
+        true = [a[jt] for a, h in zip(alternatives, groups) if h == g]
         a, b = stats.table1({g: mine})[g], stats.table1({g: true})[g]
         out[g] = np.array([a["delta1"], a["delta2"]], float) / np.array([b["delta1"], b["delta2"]], float)
     return out
+
+
+def cells_within(ratios) -> int:
+    """How many cells of ratios (any shape) lie within 25% of 1."""
+    return int((np.abs(np.asarray(ratios, float) - 1) <= WITHIN).sum())
+
+
+def replicate_cells(samples: list[np.ndarray], alternatives: list[np.ndarray], groups: list[str],
+                    truth: bool = False) -> list[int]:
+    """The cells within 25% for sample j against alternative j, for every j that both have.
+
+    truth=True scores the alternatives against themselves instead, alternative j against alternative j + 1: how
+    many cells one true draw of the generator reaches against another, the test's ceiling.
+    """
+    n = min(len(a) for a in alternatives) if truth else min(min(len(s) for s in samples), min(len(a) for a in alternatives))
+    mine = alternatives if truth else samples
+    return [cells_within(list(cell_ratios(mine, alternatives, groups, j, (j + 1) % n if truth else j).values()))
+            for j in range(n)]
 
 
 def sample_figures(samples: list[np.ndarray], alternatives: list[np.ndarray], recorded: list[np.ndarray],
@@ -53,7 +74,8 @@ def sample_figures(samples: list[np.ndarray], alternatives: list[np.ndarray], re
     first, true = [s[0] for s in samples], [a[0] for a in alternatives]
     r = np.stack(list(cell_ratios(samples, alternatives, groups).values()))  # (groups, 2, 3)
     frames = sum(len(t) for t in recorded)
-    return {"cells_within": int((np.abs(r - 1) <= WITHIN).sum()), "n_cells": int(r.size),
+    return {"cells_within": cells_within(r), "n_cells": int(r.size),
+            "replicates": replicate_cells(samples, alternatives, groups),
             "delta1": float(r[:, 0].mean()), "delta2": float(r[:, 1].mean()),
             "speed": speed(first, deg) / speed(true, deg), "speed_deg_s": speed(first, deg),
             "above_2hz": fast_share(first, deg) / fast_share(true, deg),

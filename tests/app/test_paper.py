@@ -87,6 +87,8 @@ def test_the_evaluation_and_report_are_written(toy_run):
     scored_cvae = [k for k, e in res["models"].items() if e["family"] == "cvae" and "mse" in e["test"]]
     assert "CVAE (ours)" in ev["summary"]["speaker"] and "Issue 14, our CVAE (speech prior)" in report
     assert "Issue 14, our sequence CVAE sampled from its AR(1) prior" in report and "Table 4 with our CVAE" in report
+    n_true = len(next(iter(ev["tables"]["test_true_alternative_replicates"].values())))
+    assert n_true == TOY.n_alternatives and f"over {min(TOY.n_samples, n_true)} replicates (sample j" in report
     for k in scored_cvae:  # its own row, and the claims read the mean of its samples
         assert f"| {k} (mean of {TOY.n_samples} samples) |" in report and f"{k} (mean of samples)" in report
     assert "conditional mean" in ev["summary"]["speaker"] and "mismatch / MSE" in ev["summary"]["speaker"]["BLSTM"]

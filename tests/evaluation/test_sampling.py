@@ -35,3 +35,16 @@ def test_smooth_alike_samples_score_low():
     f = sampling.sample_figures(smooth, alts, rec, ["listener_A"] * 6, np.ones(3))
     assert f["speed"] < 0.5 and f["delta1"] < 0.5 and f["across"] < 0.1 and f["cells_within"] == 0
     assert sampling.speed([np.zeros((10, 3))], np.ones(3)) == 0
+
+
+def test_replicates_score_each_draw_and_truth_reaches_every_cell():
+    alts, rec = _alternatives(0)
+    groups = ["speaker_A"] * 3 + ["speaker_B"] * 3
+    assert sampling.replicate_cells(alts, alts, groups) == [12] * 6  # sample j is alternative j
+    doubled = [2 * a for a in alts]  # every delta twice the truth's
+    assert sampling.replicate_cells(doubled, alts, groups) == [0] * 6
+    assert len(sampling.replicate_cells([a[:2] for a in doubled], alts, groups)) == 2  # as many as both have
+    other, _ = _alternatives(1)
+    ceiling = sampling.replicate_cells(None, other, groups, truth=True)  # alternative j against j + 1
+    assert len(ceiling) == 6 and min(ceiling) >= 6, ceiling
+    assert sampling.sample_figures(doubled, alts, rec, groups, np.ones(3))["replicates"] == [0] * 6
