@@ -9,7 +9,7 @@ alternatives each): the cells within 25% of the Table 1 cells (sample j against 
 replicates: their median and range), the speed and the spread over the truth's, and the MSE of the mean of
 the samples over the combined BLSTM's. It writes results/cvae_diagnosis/prior_seeds.json and .md:
 
-    OMP_NUM_THREADS=2 .venv/bin/python bench/bench_prior_seeds.py         # about 15 min on two cores
+    OMP_NUM_THREADS=2 .venv/bin/python bench/bench_prior_seeds.py   # 10 min on two cores (3 with the checkpoints cached)
 """
 
 from __future__ import annotations
@@ -53,6 +53,11 @@ def fitted(corpus: str, setup: str, sz: scoring.Sizes, prior_epochs: int, prior_
     return ensure_speech_prior(corpus, setup, cvae, sz.n_hidden, tcfg, sz.batch_size, False)
 
 
+def seconds(ckpt: dict) -> float:
+    """A checkpoint's training time: the sum of its epochs' seconds."""
+    return round(sum(h["seconds"] for h in ckpt["history"]), 1)
+
+
 def score(corpus, prepared, store, split, model, w, role: str, n_samples: int, n_alternatives: int, seed: int) -> dict:
     """Notebook 07's goal figures of one role's speech-prior CVAE on the test utterances."""
     test, hop = split.of("test", role), paper_hop(w)
@@ -86,17 +91,17 @@ def main() -> None:
     rows = []
     for name, epochs, prior_epochs, prior_seed in ROWS:
         sz = replace(base, max_epochs=epochs)
-        t0 = time.perf_counter()
         parallel.ensure_all([partial(fitted, args.corpus, s, sz, prior_epochs, prior_seed) for s in speech_prior.SETUPS])
-        row = {"row": name, "epochs": epochs, "prior_epochs": prior_epochs, "prior_seed": prior_seed,
-               "train_s": round(time.perf_counter() - t0, 1)}
+        row = {"row": name, "epochs": epochs, "prior_epochs": prior_epochs, "prior_seed": prior_seed}
         w = windows.WindowConfig(n_steps=sz.n_steps, span_k=sz.span_k, hop=sz.train_hop)
         for setup in speech_prior.SETUPS:
             role = setup.split("_")[0]
-            model, _ = fitted(args.corpus, setup, sz, prior_epochs, prior_seed)  # loads it
+            model, ckpt = fitted(args.corpus, setup, sz, prior_epochs, prior_seed)  # loads it
             row[role] = score(corpus, prepared, store, split, model, w, role, args.samples, args.alternatives, 1)
+            row[role]["prior_train_s"] = seconds(ckpt)  # as its checkpoint recorded them, whether trained now or cached
+            row[role]["cvae_train_s"] = seconds(scoring.ensure_sequence_cvae(args.corpus, setup, sz, False)[1])
         rows.append(row)
-        print(f"{name:<26} trained in {row['train_s']:>5.0f} s  " + "  ".join(
+        print(f"{name:<26} " + "  ".join(
             f"{r}: cells {row[r]['cells_median']:g} ({row[r]['cells_min']}-{row[r]['cells_max']})/{row[r]['n_cells']} "
             f"speed {row[r]['speed']:.2f} spread {row[r]['spread']:.2f} mean/BLSTM {row[r]['mean_over_blstm']:.2f}"
             for r in ("speaker", "listener")), flush=True)
@@ -116,14 +121,16 @@ def markdown(record: dict) -> str:
              f"`{record['command']}` at commit {record['commit']}, {record['wall_s'] / 60:.1f} min; the quick corpus's "
              f"test utterances, {record['samples']} samples and {record['alternatives']} true alternatives each. Cells: "
              "the median (range) over the replicates of the 12 cells within 25% of the true alternatives'; speed and "
-             "spread over the truth's; the mean of the samples' MSE over the combined BLSTM's. Goals: speed 0.75-1.25, "
+             "spread over the truth's; the mean of the samples' MSE over the combined BLSTM's; training: the seconds of the "
+             "sequence CVAE's and of the prior's epochs on one thread, as their checkpoints recorded them. Goals: speed 0.75-1.25, "
              "spread 0.75-1.33, mean at most 1.15.", "",
-             "| row | epochs (chain, prior) | prior seed | training (s) | role | cells | speed | spread | mean / BLSTM |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| row | epochs (chain, prior) | prior seed | role | training (s): CVAE, prior | cells | speed | spread | "
+             "mean / BLSTM |", "|---|---|---|---|---|---|---|---|---|"]
     for r in record["rows"]:
         for role in ("speaker", "listener"):
             f = r[role]
-            lines.append(f"| {r['row']} | {r['epochs']}, {r['prior_epochs']} | {r['prior_seed']} | {r['train_s']:.0f} | {role} | "
+            lines.append(f"| {r['row']} | {r['epochs']}, {r['prior_epochs']} | {r['prior_seed']} | {role} | "
+                         f"{f['cvae_train_s']:.0f}, {f['prior_train_s']:.0f} | "
                          f"{f['cells_median']:g} ({f['cells_min']}-{f['cells_max']})/{f['n_cells']} | {f['speed']:.2f} | "
                          f"{f['spread']:.2f} | {f['mean_over_blstm']:.2f} |")
     return "\n".join(lines) + "\n"
