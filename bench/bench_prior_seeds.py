@@ -99,6 +99,7 @@ def main() -> None:
             model, ckpt = fitted(args.corpus, setup, sz, prior_epochs, prior_seed)  # loads it
             row[role] = score(corpus, prepared, store, split, model, w, role, args.samples, args.alternatives, 1)
             row[role]["prior_train_s"] = seconds(ckpt)  # as its checkpoint recorded them, whether trained now or cached
+            row[role]["prior_best_val"] = round(min(h["val_loss"] for h in ckpt["history"]), 4)  # -log P(codes | c)
             row[role]["cvae_train_s"] = seconds(scoring.ensure_sequence_cvae(args.corpus, setup, sz, False)[1])
         rows.append(row)
         print(f"{name:<26} " + "  ".join(
@@ -124,13 +125,13 @@ def markdown(record: dict) -> str:
              "spread over the truth's; the mean of the samples' MSE over the combined BLSTM's; training: the seconds of the "
              "sequence CVAE's and of the prior's epochs on one thread, as their checkpoints recorded them. Goals: speed 0.75-1.25, "
              "spread 0.75-1.33, mean at most 1.15.", "",
-             "| row | epochs (chain, prior) | prior seed | role | training (s): CVAE, prior | cells | speed | spread | "
-             "mean / BLSTM |", "|---|---|---|---|---|---|---|---|---|"]
+             "| row | epochs (chain, prior) | prior seed | role | training (s): CVAE, prior | prior's best val loss | cells | "
+             "speed | spread | mean / BLSTM |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in record["rows"]:
         for role in ("speaker", "listener"):
             f = r[role]
             lines.append(f"| {r['row']} | {r['epochs']}, {r['prior_epochs']} | {r['prior_seed']} | {role} | "
-                         f"{f['cvae_train_s']:.0f}, {f['prior_train_s']:.0f} | "
+                         f"{f['cvae_train_s']:.0f}, {f['prior_train_s']:.0f} | {f['prior_best_val']:.3f} | "
                          f"{f['cells_median']:g} ({f['cells_min']}-{f['cells_max']})/{f['n_cells']} | {f['speed']:.2f} | "
                          f"{f['spread']:.2f} | {f['mean_over_blstm']:.2f} |")
     return "\n".join(lines) + "\n"
