@@ -85,7 +85,7 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
     train = split.of("train")
     out = {"groups": {}}
     sq = {"model": [], "mean pose": [], "floor": [], "mean of samples": [], "blind floor": []}
-    parts = {p: {"model": [], "floor": []} for p in ("first window", "after it")}  # model and floor error per part
+    parts = {p: {"model": [], "floor": [], "blind floor": []} for p in ("first window", "after it")}  # error per part
     frames = []
     for g in groups_of(setup):
         test = [u for u in setup_utterances(split.of("test"), g) if prepared.usable(u, role)]
@@ -115,6 +115,9 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
                     parts[part]["floor"].append(err_cm[rows].sum() * k / (k + 1))
             if blind is not None:  # the recorded track is no draw of these (k / (k + 1) would not hold)
                 sq["blind floor"].append(truth.error_to_mean(t, blind[i]).sum())
+                for part, rows in zip(parts, (slice(0, cfg.n_steps), slice(cfg.n_steps, None))):
+                    parts[part]["blind floor"].append(truth.error_to_mean(t[rows], blind[i][:, rows]).sum()
+                                                      if len(t[rows]) else 0.0)
             frames.append(t.size)
         n_g = sum(frames[first:])
         out["groups"][g] = {"n_test": len(test), "table": stats.table1({g: [p[0] for p in preds]})[g],
@@ -148,7 +151,8 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
         out["over_floor_ci"] = metrics.bootstrap_ratio(m, f, cfg.n_boot)
     if sq["floor"]:  # the utterances' first window (the onset, the previous turn's posture unseen) and the rest
         out["over_floor_by_part"] = {part: {"over_floor": float(np.sum(v["model"]) / np.sum(v["floor"])),
-                                            "over_floor_ci": metrics.bootstrap_ratio(v["model"], v["floor"], cfg.n_boot)}
+                                            "over_floor_ci": metrics.bootstrap_ratio(v["model"], v["floor"], cfg.n_boot),
+                                            **blind_part(v, cfg.n_boot)}
                                      for part, v in parts.items() if np.sum(v["floor"]) > 0}
     if sq["blind floor"] and len(sq["blind floor"]) == len(m):  # a speaker model: the floor blind to the bob's side
         b = np.asarray(sq["blind floor"])
@@ -165,6 +169,14 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
             out["mean_of_samples"].update(over_floor=float(ms.sum() / f.sum()),
                                           over_floor_ci=metrics.bootstrap_ratio(ms, f, cfg.n_boot))
     return out
+
+
+def blind_part(v: dict, n_boot: int) -> dict:
+    """A part's MSE over the floor blind to the yaw bob's side, where a speaker model has it: what a window can know."""
+    if len(v["blind floor"]) != len(v["model"]) or np.sum(v["blind floor"]) <= 0:
+        return {}
+    return {"over_floor_blind_to_bob_side": float(np.sum(v["model"]) / np.sum(v["blind floor"])),
+            "over_floor_blind_to_bob_side_ci": metrics.bootstrap_ratio(v["model"], v["blind floor"], n_boot)}
 
 
 def replicate_tables(group: str, draws: list[np.ndarray]) -> list[list[list[float]]]:

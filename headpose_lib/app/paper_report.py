@@ -104,6 +104,14 @@ def claims(res: dict) -> list[tuple[str, str, str]]:
                     "; ".join(f"{k}: after the first window {p['after it']['over_floor']:.2f} "
                               f"[{p['after it']['over_floor_ci'][0]:.2f}, {p['after it']['over_floor_ci'][1]:.2f}], "
                               f"in it {p['first window']['over_floor']:.2f}" for k, p in parts.items()) + " (MSE / floor)"))
+    sb = [k for k in sb if "over_floor_blind_to_bob_side" in m[k]["test"]["over_floor_by_part"]["after it"]]
+    if sb:  # both at once: what a 129-frame window can know
+        after = {k: m[k]["test"]["over_floor_by_part"]["after it"] for k in sb}
+        out.append(("Speaker BLSTM test MSE at most 1.1 times the best achievable by a window model: after the first "
+                    "129 frames and blind to the yaw bob's side (our diagnosis of the goal above)",
+                    verdict_of(all(p["over_floor_blind_to_bob_side"] <= 1.1 for p in after.values())),
+                    ", ".join(f"{k} {p['over_floor_blind_to_bob_side']:.2f} [{p['over_floor_blind_to_bob_side_ci'][0]:.2f}, "
+                              f"{p['over_floor_blind_to_bob_side_ci'][1]:.2f}]" for k, p in after.items()) + " (MSE / floor)"))
     if all(k in m for k in ("blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB")) and all(
             "mse" in m[f"blstm/{s}"]["test"]["groups"].get(s, {}) and "mse" in m["blstm/speaker_AB"]["test"]["groups"].get(s, {})
             for s in ("speaker_A", "speaker_B")):

@@ -66,6 +66,11 @@ def test_the_numbers_are_the_shipped_models(toy_run):
         assert min(parts) <= t["over_floor"] * (1 + 1e-9) and t["over_floor"] <= max(parts) * (1 + 1e-9)
         if e["role"] == "speaker":  # the floor blind to the yaw bob's side
             assert t["over_floor_blind_to_bob_side"] == pytest.approx(t["mse"] / t["floor_blind_to_bob_side_mse"])
+            blind = [v["over_floor_blind_to_bob_side"] for v in t["over_floor_by_part"].values()
+                     if "over_floor_blind_to_bob_side" in v]  # a part whose estimate came out positive
+            assert blind, "a speaker model's parts are scored against the blind floor too"
+            if len(blind) == 2:  # the whole is a weighted mean of its parts
+                assert min(blind) <= t["over_floor_blind_to_bob_side"] * (1 + 1e-9) <= max(blind) * (1 + 2e-9)
         else:
             assert "over_floor_blind_to_bob_side" not in t
         if e["family"] in ("cvae", "sequence_cvae", "speech_prior"):  # one sample is a draw; their mean, the prediction
@@ -87,6 +92,9 @@ def test_the_evaluation_and_report_are_written(toy_run):
     scored_cvae = [k for k, e in res["models"].items() if e["family"] == "cvae" and "mse" in e["test"]]
     assert "CVAE (ours)" in ev["summary"]["speaker"] and "Issue 14, our CVAE (speech prior)" in report
     assert "Issue 14, our sequence CVAE sampled from its AR(1) prior" in report and "Table 4 with our CVAE" in report
+    if any("over_floor_blind_to_bob_side" in res["models"].get(f"blstm/{s}", {}).get("test", {}).get("over_floor_by_part", {})
+           .get("after it", {}) for s in ("speaker_A", "speaker_B")):
+        assert "by a window model: after the first 129 frames and blind to the yaw bob's side" in report
     n_true = len(next(iter(ev["tables"]["test_true_alternative_replicates"].values())))
     assert n_true == TOY.n_alternatives and f"over {min(TOY.n_samples, n_true)} replicates (sample j" in report
     for k in scored_cvae:  # its own row, and the claims read the mean of its samples
