@@ -293,8 +293,12 @@ frames/s with 128 units, 80k with 64 and 184k with 32 (bfloat16, batch 128; 2.0x
 batch of 32). A single-actor epoch at hop 8 is about 46k windows of 129 frames, 5.9M frames: 2 minutes at 128
 units, 74 s at 64 and 32 s at 32, and the combined setups and the CVAE cost twice that and more. So: 32 units
 per direction, a hop of 12 frames (about 31k windows a single-actor epoch and 62k a combined one, just under
-the paper's 7e4-3e5), batches of 128 under bfloat16 autocast (`bench/bench_autocast.py`: the same validation loss
-as float32 within the seeds' spread). The wall time of every model is in the table. The causal models of notebook 09
+the paper's 7e4-3e5), batches of 128 under bfloat16 autocast. `bench/bench_autocast.py` (notebook 05's BLSTM at
+CI size, three seeds, each run's best weights scored in float32) finds the precision harmless: bfloat16 moves
+the validation loss by +0.0002 against a seed sd of 0.014. The batch is not free under a cap: batch 128 in the
+same 8 epochs, a quarter of the updates, costs +0.017, about one seed sd. The paper-scale runs have no epoch cap
+and go on until the protocol ends; whether the batch costs anything there is not measured. The wall time of
+every model is in the table. The causal models of notebook 09
 (our addition) use the same window, hop, batch and protocol, with 64 units in their one direction: as many as
 the BLSTM's two directions together.
 
@@ -309,7 +313,10 @@ its sequence CVAE, which it holds frozen, on the same training windows with the 
 32-unit BLSTM over the features and a 32-unit LSTM over the segments. The sequence CVAE's rows are those of
 its AR(1) prior, kept as the step before; the summary's "CVAE (ours)" row and issue 14's goals for ours are
 the speech prior's. `bench/bench_prior_gap.py` (results/cvae_diagnosis/prior_gap.md, validation utterances)
-measures what the AR(1) prior left out."""
+measures what the AR(1) prior left out. `bench/bench_autocast.py --model speech_prior` (notebook 07's prior at CI
+size) finds its precision harmless as well (+0.018 against a seed sd of 0.031), but not the batch under the cap:
+batch 128 in 8 epochs ends at -0.54 against float32's -0.82, because the prior is still improving when the cap
+stops it. At the paper's scale the two priors ran their protocol to its end (139 and 180 epochs)."""
 
 
 SUMMARY_METRICS = ("MSE / floor", "mismatch / MSE", "FD d1 / true", "speed deg/s", "stats |log|", "spread / true", "coupling")
