@@ -27,16 +27,14 @@ It writes results/cvae_diagnosis/diagnosis.json and .md (settings, commit, wall 
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from dataclasses import asdict, replace
-from pathlib import Path
 
 import numpy as np
 import torch
 
 from headpose_lib.app.paper import commit
-from headpose_lib.core.atomic import write_text
+from headpose_lib.core.atomic import write_record
 from headpose_lib.core.paths import REPO_ROOT
 from headpose_lib.corpus.load import load_corpus
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
@@ -144,11 +142,8 @@ def main(argv=None) -> None:
               "wall_s": round(time.perf_counter() - t_start, 1), "corpus": str(args.corpus), "n_test": len(test),
               "samples": args.samples, "alternatives": args.alternatives, "sizes": asdict(sz),
               "blstm_mse": float(blstm_mse), "rows": table}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "diagnosis.json", json.dumps(record, indent=1) + "\n")
-    write_text(out / "diagnosis.md", markdown(record))
-    print(f"wrote {out / 'diagnosis.json'} and diagnosis.md in {record['wall_s'] / 60:.1f} min")
+    path = write_record(args.out, "diagnosis", record, markdown(record))
+    print(f"wrote {path} and diagnosis.md in {record['wall_s'] / 60:.1f} min")
 
 
 def markdown(record: dict) -> str:

@@ -18,12 +18,10 @@ results/cvae_diagnosis/prior_gap.json and .md (settings, commit, wall time):
 from __future__ import annotations
 
 import argparse
-import json
 import time
-from pathlib import Path
 
 from headpose_lib.app.paper import RESULTS, commit, model_path
-from headpose_lib.core.atomic import write_text
+from headpose_lib.core.atomic import write_record
 from headpose_lib.core.paths import REPO_ROOT
 from headpose_lib.corpus.load import load_corpus
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
@@ -78,11 +76,8 @@ def main() -> None:
     record = {"command": "OMP_NUM_THREADS=2 .venv/bin/python bench/bench_prior_gap.py", "commit": commit(),
               "wall_s": round(time.perf_counter() - t_start, 1), "corpus": str(args.corpus),
               "utterances": args.utterances, "samples": args.samples, "alternatives": args.alternatives, "rows": rows}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "prior_gap.json", json.dumps(record, indent=1) + "\n")
-    write_text(out / "prior_gap.md", markdown(record))
-    print(f"wrote {out / 'prior_gap.json'} and prior_gap.md in {record['wall_s'] / 60:.1f} min")
+    path = write_record(args.out, "prior_gap", record, markdown(record))
+    print(f"wrote {path} and prior_gap.md in {record['wall_s'] / 60:.1f} min")
 
 
 def markdown(record: dict) -> str:

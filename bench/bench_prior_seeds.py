@@ -15,17 +15,15 @@ the samples over the combined BLSTM's. It writes results/cvae_diagnosis/prior_se
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from dataclasses import asdict, replace
 from functools import partial
-from pathlib import Path
 
 import numpy as np
 import torch
 
 from headpose_lib.app.paper import commit
-from headpose_lib.core.atomic import write_text
+from headpose_lib.core.atomic import write_record
 from headpose_lib.core.paths import REPO_ROOT
 from headpose_lib.corpus.load import load_corpus
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
@@ -109,11 +107,8 @@ def main() -> None:
     record = {"command": "OMP_NUM_THREADS=2 .venv/bin/python bench/bench_prior_seeds.py", "commit": commit(),
               "wall_s": round(time.perf_counter() - t_start, 1), "corpus": str(args.corpus), "sizes": asdict(base),
               "samples": args.samples, "alternatives": args.alternatives, "rows": rows}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_text(out / "prior_seeds.json", json.dumps(record, indent=1) + "\n")
-    write_text(out / "prior_seeds.md", markdown(record))
-    print(f"wrote {out / 'prior_seeds.json'} and prior_seeds.md in {record['wall_s'] / 60:.1f} min")
+    path = write_record(args.out, "prior_seeds", record, markdown(record))
+    print(f"wrote {path} and prior_seeds.md in {record['wall_s'] / 60:.1f} min")
 
 
 def markdown(record: dict) -> str:

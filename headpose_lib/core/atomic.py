@@ -63,6 +63,17 @@ def write_text(target: str | os.PathLike, text: str) -> None:
         Path(tmp).write_text(text)
 
 
+def write_record(folder: str | os.PathLike, stem: str, record: dict, markdown: str) -> Path:
+    """A bench's record as folder/stem.json and its table as folder/stem.md, each atomically; the json's path."""
+    import json
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_text(folder / f"{stem}.json", json.dumps(record, indent=1) + "\n")
+    write_text(folder / f"{stem}.md", markdown)
+    return folder / f"{stem}.json"
+
+
 def replace_folder(new: str | os.PathLike, target: str | os.PathLike) -> None:
     """Put the complete folder `new` at `target` in one atomic step; `new` then holds the old folder, if any."""
     new, target = Path(new), Path(target)

@@ -1,5 +1,7 @@
 """Atomic writes under fault injection: a write that fails midway leaves the old file or nothing, and no temporary."""
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -121,3 +123,10 @@ def test_replace_folder_without_an_exchange_puts_the_old_folder_back_when_the_re
     with pytest.raises(OSError):
         atomic.replace_folder(new, target)
     assert snapshot(tmp_path) == {"target/f": b"old", "new/f": b"new"}
+
+
+def test_a_bench_record_is_written_as_json_and_markdown_into_a_new_folder(tmp_path):
+    path = atomic.write_record(tmp_path / "new" / "folder", "table", {"rows": [1, 2]}, "| a |\n")
+    assert path == tmp_path / "new" / "folder" / "table.json"
+    assert json.loads(path.read_text()) == {"rows": [1, 2]} and path.with_suffix(".md").read_text() == "| a |\n"
+    assert sorted(p.name for p in path.parent.iterdir()) == ["table.json", "table.md"]  # no temporaries left
