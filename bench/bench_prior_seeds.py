@@ -45,10 +45,11 @@ ROWS = [("notebook 07", 8, 8, 0), ("prior seed 1", 8, 8, 1), ("prior seed 2", 8,
 
 
 def fitted(corpus: str, setup: str, sz: scoring.Sizes, prior_epochs: int, prior_seed: int):
-    """The setup's sequence CVAE at sizes sz (trained first if need be) with a speech prior of that cap and seed."""
+    """The setup's sequence CVAE at sizes sz (trained first if need be) with a speech prior of that cap and seed:
+    the prior, its checkpoint and the CVAE's checkpoint."""
     cvae = scoring.ensure_sequence_cvae(corpus, setup, sz, False)
     tcfg = TrainConfig(patience=sz.patience, max_epochs=prior_epochs, seed=prior_seed)
-    return ensure_speech_prior(corpus, setup, cvae, sz.n_hidden, tcfg, sz.batch_size, False)
+    return *ensure_speech_prior(corpus, setup, cvae, sz.n_hidden, tcfg, sz.batch_size, False), cvae[1]
 
 
 def seconds(ckpt: dict) -> float:
@@ -94,11 +95,11 @@ def main() -> None:
         w = windows.WindowConfig(n_steps=sz.n_steps, span_k=sz.span_k, hop=sz.train_hop)
         for setup in speech_prior.SETUPS:
             role = setup.split("_")[0]
-            model, ckpt = fitted(args.corpus, setup, sz, prior_epochs, prior_seed)  # loads it
+            model, ckpt, cvae_ckpt = fitted(args.corpus, setup, sz, prior_epochs, prior_seed)  # loads them
             row[role] = score(corpus, prepared, store, split, model, w, role, args.samples, args.alternatives, 1)
             row[role]["prior_train_s"] = seconds(ckpt)  # as its checkpoint recorded them, whether trained now or cached
             row[role]["prior_best_val"] = round(min(h["val_loss"] for h in ckpt["history"]), 4)  # -log P(codes | c)
-            row[role]["cvae_train_s"] = seconds(scoring.ensure_sequence_cvae(args.corpus, setup, sz, False)[1])
+            row[role]["cvae_train_s"] = seconds(cvae_ckpt)
         rows.append(row)
         print(f"{name:<26} " + "  ".join(
             f"{r}: cells {row[r]['cells_median']:g} ({row[r]['cells_min']}-{row[r]['cells_max']})/{row[r]['n_cells']} "

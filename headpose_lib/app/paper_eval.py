@@ -15,7 +15,7 @@ import torch
 from headpose_lib.corpus import stats
 from headpose_lib.corpus.load import load_corpus
 from headpose_lib.evaluation.recombination import paper_hop
-from headpose_lib.evaluation import metrics, scoring
+from headpose_lib.evaluation import metrics, sampling, scoring
 from headpose_lib.models import causal, prior_motion
 from headpose_lib.models.registry import SETUPS, setup_utterances
 from headpose_lib.models.windows import WindowConfig, predict_utterance, window_starts
@@ -180,9 +180,8 @@ def blind_part(v: dict, n_boot: int) -> dict:
 
 
 def replicate_tables(group: str, draws: list[np.ndarray]) -> list[list[list[float]]]:
-    """[delta1, delta2] of Table 1 of draw j of every utterance (each (S, T, 3)), j = 0 .. S - 1."""
-    return [[t["delta1"], t["delta2"]] for t in (stats.table1({group: [d[j] for d in draws]})[group]
-                                                 for j in range(min(len(d) for d in draws)))]
+    """[delta1, delta2] of Table 1 of draw j of every utterance of one group (each (S, T, 3)), j = 0 .. S - 1."""
+    return sampling.replicate_tables(draws, [group] * len(draws))[group].tolist()
 
 
 def recorded_tables(root, prepared, split, k: int) -> dict:

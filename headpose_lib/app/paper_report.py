@@ -208,10 +208,9 @@ def replicate_note(res: dict, family: str, have: list[str]) -> str:
             for g in groups}
     if not all(mine.values()) or not all(g in true for g in groups):
         return ""  # results.json from before the replicates were recorded
-    n = min(min(len(mine[g]), len(true[g])) for g in groups)
-    counts = [sampling.cells_within([np.array(mine[g][j]) / np.array(true[g][j]) for g in groups]) for j in range(n)]
-    ceiling = [sampling.cells_within([np.array(true[g][j]) / np.array(true[g][(j + 1) % n]) for g in groups])
-               for j in range(n)]  # alternative j against alternative j + 1, as `sampling.replicate_cells` does
+    true = {g: true[g] for g in groups}
+    counts, ceiling = sampling.replicate_counts(mine, true), sampling.ceiling_counts(true)
+    n = len(counts)
     return (f"; over {n} replicates (sample j against true alternative j) {min(counts)}-{max(counts)} cells, median "
             f"{np.median(counts):g}, at least 16 in {sum(c >= 16 for c in counts)} of {n}; one true alternative against "
             f"another: {min(ceiling)}-{max(ceiling)} cells")

@@ -4,7 +4,7 @@ For a set of test utterances, given each one's samples (S, T, 3), the generator'
 (K, T, 3) and the recorded track (T, 3), all normalised:
 - `cells`: the Table 1 cells of the first sample of each utterance over those of the first alternative,
   by group (speaker_A ... listener_B), and how many lie within 25%; `replicates`: that count for sample j
-  against alternative j, j = 0, 1, ..., so that one draw's luck shows (`replicate_cells`);
+  against alternative j, j = 0, 1, ..., so that one draw's luck shows (`replicate_counts`);
 - `speed`: the mean angular speed in deg/s over the alternatives'; `above_2hz`: the share of power above
   2 Hz over the alternatives';
 - `across`: the spread across samples (mean pairwise RMS distance) over the alternatives'; `within`: each
@@ -37,17 +37,23 @@ def fast_share(tracks, deg: np.ndarray, hz: float = 2.0) -> float:
     return float(figures.energy_above(*figures.power_spectrum([t * deg for t in tracks]), hz).mean())
 
 
-def cell_ratios(samples: list[np.ndarray], alternatives: list[np.ndarray], groups: list[str], j: int = 0,
-                jt: int | None = None) -> dict[str, np.ndarray]:
-    """group -> (2 deltas, 3 axes) Table 1 cells of the samples j over those of the alternatives jt (default j)."""
-    jt = j if jt is None else jt
+def replicate_tables(draws: list[np.ndarray], groups: list[str]) -> dict[str, np.ndarray]:
+    """group -> (J, 2 deltas, 3 axes): the Table 1 cells of draw j of each of the group's utterances (draws (S, T, 3)
+    each), j = 0 .. J - 1, J the fewest draws any utterance has."""
+    n = min(len(d) for d in draws)
     out = {}
     for g in dict.fromkeys(groups):
-        mine = [s[j] for s, h in zip(samples, groups) if h == g]
-        true = [a[jt] for a, h in zip(alternatives, groups) if h == g]
-        a, b = stats.table1({g: mine})[g], stats.table1({g: true})[g]
-        out[g] = np.array([a["delta1"], a["delta2"]], float) / np.array([b["delta1"], b["delta2"]], float)
+        mine = [d for d, h in zip(draws, groups) if h == g]
+        tables = (stats.table1({g: [d[j] for d in mine]})[g] for j in range(n))
+        out[g] = np.array([[t["delta1"], t["delta2"]] for t in tables], float)
     return out
+
+
+def cell_ratios(samples: list[np.ndarray], alternatives: list[np.ndarray], groups: list[str]) -> dict[str, np.ndarray]:
+    """group -> (2 deltas, 3 axes) Table 1 cells of the first samples over those of the first alternatives."""
+    mine = replicate_tables([s[:1] for s in samples], groups)
+    true = replicate_tables([a[:1] for a in alternatives], groups)
+    return {g: mine[g][0] / true[g][0] for g in mine}
 
 
 def cells_within(ratios) -> int:
@@ -55,17 +61,21 @@ def cells_within(ratios) -> int:
     return int((np.abs(np.asarray(ratios, float) - 1) <= WITHIN).sum())
 
 
-def replicate_cells(samples: list[np.ndarray], alternatives: list[np.ndarray], groups: list[str],
-                    truth: bool = False) -> list[int]:
-    """The cells within 25% for sample j against alternative j, for every j that both have.
+def replicate_counts(mine: dict, true: dict) -> list[int]:
+    """The cells within 25%, summed over true's groups, of mine's Table j over true's Table j, for every j both have.
 
-    truth=True scores the alternatives against themselves instead, alternative j against alternative j + 1: how
-    many cells one true draw of the generator reaches against another, the test's ceiling.
+    mine and true map group -> (J, 2, 3) Tables as `replicate_tables` gives them (nested lists will do).
     """
-    n = min(len(a) for a in alternatives) if truth else min(min(len(s) for s in samples), min(len(a) for a in alternatives))
-    mine = alternatives if truth else samples
-    return [cells_within(list(cell_ratios(mine, alternatives, groups, j, (j + 1) % n if truth else j).values()))
-            for j in range(n)]
+    mine, true = ({g: np.asarray(t[g], float) for g in true} for t in (mine, true))
+    n = min(min(len(mine[g]), len(true[g])) for g in true)
+    return [cells_within([mine[g][j] / true[g][j] for g in true]) for j in range(n)]
+
+
+def ceiling_counts(true: dict) -> list[int]:
+    """`replicate_counts` of alternative j over alternative j + 1 (the last over the first): how many cells one
+    true draw of the generator reaches against another, the ceiling of the cell test."""
+    true = {g: np.asarray(t, float) for g, t in true.items()}
+    return replicate_counts(true, {g: np.roll(t, -1, axis=0) for g, t in true.items()})  # the reference: j + 1
 
 
 def sample_figures(samples: list[np.ndarray], alternatives: list[np.ndarray], recorded: list[np.ndarray],
@@ -75,7 +85,7 @@ def sample_figures(samples: list[np.ndarray], alternatives: list[np.ndarray], re
     r = np.stack(list(cell_ratios(samples, alternatives, groups).values()))  # (groups, 2, 3)
     frames = sum(len(t) for t in recorded)
     return {"cells_within": cells_within(r), "n_cells": int(r.size),
-            "replicates": replicate_cells(samples, alternatives, groups),
+            "replicates": replicate_counts(replicate_tables(samples, groups), replicate_tables(alternatives, groups)),
             "delta1": float(r[:, 0].mean()), "delta2": float(r[:, 1].mean()),
             "speed": speed(first, deg) / speed(true, deg), "speed_deg_s": speed(first, deg),
             "above_2hz": fast_share(first, deg) / fast_share(true, deg),

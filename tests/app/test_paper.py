@@ -70,7 +70,8 @@ def test_the_numbers_are_the_shipped_models(toy_run):
                      if "over_floor_blind_to_bob_side" in v]  # a part whose estimate came out positive
             assert blind, "a speaker model's parts are scored against the blind floor too"
             if len(blind) == 2:  # the whole is a weighted mean of its parts
-                assert min(blind) <= t["over_floor_blind_to_bob_side"] * (1 + 1e-9) <= max(blind) * (1 + 2e-9)
+                b = t["over_floor_blind_to_bob_side"]
+                assert min(blind) <= b * (1 + 1e-9) and b <= max(blind) * (1 + 1e-9)
         else:
             assert "over_floor_blind_to_bob_side" not in t
         if e["family"] in ("cvae", "sequence_cvae", "speech_prior"):  # one sample is a draw; their mean, the prediction

@@ -40,11 +40,17 @@ def test_smooth_alike_samples_score_low():
 def test_replicates_score_each_draw_and_truth_reaches_every_cell():
     alts, rec = _alternatives(0)
     groups = ["speaker_A"] * 3 + ["speaker_B"] * 3
-    assert sampling.replicate_cells(alts, alts, groups) == [12] * 6  # sample j is alternative j
+    true = sampling.replicate_tables(alts, groups)
+    assert {g: t.shape for g, t in true.items()} == {"speaker_A": (6, 2, 3), "speaker_B": (6, 2, 3)}
+    assert sampling.replicate_counts(true, true) == [12] * 6  # sample j is alternative j
     doubled = [2 * a for a in alts]  # every delta twice the truth's
-    assert sampling.replicate_cells(doubled, alts, groups) == [0] * 6
-    assert len(sampling.replicate_cells([a[:2] for a in doubled], alts, groups)) == 2  # as many as both have
+    assert sampling.replicate_counts(sampling.replicate_tables(doubled, groups), true) == [0] * 6
+    short = sampling.replicate_tables([a[:2] for a in doubled], groups)
+    assert len(sampling.replicate_counts(short, true)) == 2  # as many as both have
     other, _ = _alternatives(1)
-    ceiling = sampling.replicate_cells(None, other, groups, truth=True)  # alternative j against j + 1
+    ceiling = sampling.ceiling_counts(sampling.replicate_tables(other, groups))  # alternative j against j + 1
     assert len(ceiling) == 6 and min(ceiling) >= 6, ceiling
+    one_by_one = [sampling.replicate_counts({g: t[j:j + 1] for g, t in true.items()},
+                                            {g: t[[(j + 1) % 6]] for g, t in true.items()})[0] for j in range(6)]
+    assert sampling.ceiling_counts(true) == one_by_one  # alternative j over alternative j + 1, the last over the first
     assert sampling.sample_figures(doubled, alts, rec, groups, np.ones(3))["replicates"] == [0] * 6
