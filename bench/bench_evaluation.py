@@ -36,7 +36,7 @@ def main(argv=None) -> None:
     ensure_corpus(args.corpus)  # the default synthetic corpus is generated if missing
     corpus, prepared = load_corpus(args.corpus), ensure_prepared(args.corpus)
     store, split = ensure_features(args.corpus), ensure_splits(args.corpus)
-    models = ev.ensure_models(args.corpus, ev.Sizes(), progress=False)
+    models = ev.ensure_models(args.corpus, ev.Sizes())
     train, test_u = split.of("train"), split.of("test")
     times = []
     for _ in range(args.repeats):

@@ -22,7 +22,7 @@ from headpose_lib.models.causal import CausalConfig
 from headpose_lib.models.registry import SETUPS, setup_utterances
 from headpose_lib.models.windows import WindowConfig
 from headpose_lib.synthetic import truth
-from headpose_lib.training import cache
+from headpose_lib.training import cache, parallel
 from headpose_lib.training.causal import ensure_causal
 from headpose_lib.training.protocol import TrainConfig
 
@@ -44,20 +44,27 @@ class CurveSizes:
     n_alternatives: int = 16      # generator alternatives per test utterance for the floor
 
 
-def ensure_curve_models(corpus, setups, lookaheads, sz: CurveSizes, progress: bool = True) -> dict:
-    """For each setup: the offline BLSTM and its window, and the causal model and checkpoint of each look-ahead."""
+def ensure_curve_models(corpus, setups, lookaheads, sz: CurveSizes) -> dict:
+    """For each setup: the offline BLSTM and its window, and the causal model and checkpoint of each look-ahead.
+
+    All train in worker processes, one thread each and two at a time (`training/parallel.py`), as notebook 05
+    trains its BLSTMs, so that their cached checkpoints are those of notebook 05; then they are loaded here.
+    """
     tcfg = TrainConfig(patience=sz.patience, max_epochs=sz.max_epochs, seed=sz.seed)
     w = WindowConfig(n_steps=sz.n_steps, span_k=sz.span_k, hop=sz.train_hop)
     w1 = WindowConfig(n_steps=sz.n_steps, span_k=1, hop=sz.causal_hop)
     bm = BLSTMConfig(n_hidden=sz.n_hidden, n_layers=sz.n_layers, span_k=sz.span_k)
+    causal_of = {L: CausalConfig(n_hidden=2 * sz.n_hidden, n_layers=sz.n_layers, lookahead=L) for L in lookaheads}
+    parallel.ensure_all(parallel.setup_jobs(cache.ensure_blstm, corpus, setups, w, bm, tcfg, sz.batch_size)
+                        + [j for L in lookaheads for j in parallel.setup_jobs(ensure_causal, corpus, setups, w1,
+                                                                               causal_of[L], tcfg, sz.batch_size)])
     out = {}
     for setup in setups:
-        out[setup] = {"blstm": cache.ensure_blstm(corpus, setup, w, bm, tcfg, sz.batch_size, progress)[0], "window": w,
+        out[setup] = {"blstm": cache.ensure_blstm(corpus, setup, w, bm, tcfg, sz.batch_size)[0], "window": w,
                       "causal": {}, "ckpts": {}}
         for L in lookaheads:
-            m = CausalConfig(n_hidden=2 * sz.n_hidden, n_layers=sz.n_layers, lookahead=L)
-            out[setup]["causal"][L], out[setup]["ckpts"][L] = ensure_causal(corpus, setup, w1, m, tcfg, sz.batch_size,
-                                                                            progress=progress)
+            out[setup]["causal"][L], out[setup]["ckpts"][L] = ensure_causal(corpus, setup, w1, causal_of[L], tcfg,
+                                                                            sz.batch_size)
     return out
 
 

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import zlib
 from dataclasses import dataclass
-from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -43,11 +42,9 @@ import torch
 
 from headpose_lib.core.conventions import FPS
 from headpose_lib.core.errors import HeadposeError
-from headpose_lib.core.paths import corpus_dir
 from headpose_lib.core.seeding import rng
 from headpose_lib.corpus import stats
 from headpose_lib.corpus.load import Utterance
-from headpose_lib.corpus.splits import NoData
 from headpose_lib.evaluation import coupling, metrics
 from headpose_lib.evaluation.recombination import paper_hop
 from headpose_lib.models import blstm, cvae, prior_motion, sequence_cvae, speech_prior
@@ -133,34 +130,31 @@ def ensure_speech_prior(corpus, setup: str, sz: Sizes, progress: bool = True):
                         sz.batch_size, progress)
 
 
-def ensure_models(corpus, sz: Sizes, progress: bool = True) -> dict[str, dict]:
+def ensure_models(corpus, sz: Sizes) -> dict[str, dict]:
     """The trained models of each family by setup, with their window configurations.
 
-    The two CVAE families train in worker processes on one thread each, two at a time on two cores
-    (`parallel.ensure_all`; notebook 07 trains the paper's the same way), after the BLSTMs their mean paths use.
-    "CVAE (ours)" is our sequence CVAE with its speech prior (`models/speech_prior.py`), fitted in the same worker.
+    Each family trains in worker processes on one thread each, two at a time on two cores, as notebooks 05-07
+    train them (`parallel.ensure_setups`): first the BLSTMs, with the combined ones our CVAE's mean paths use,
+    and the prior-motion models, then both CVAE families. "CVAE (ours)" is our sequence CVAE with its speech
+    prior (`models/speech_prior.py`), fitted in the same worker.
     """
     tcfg, w, w1, bm, pmc, cm = _configs(sz)
     out = {"BLSTM": {}, "prior motion": {}, "CVAE": {}, "CVAE (ours)": {}, "window": w}
-    make = {"BLSTM": lambda s: cache.ensure_blstm(corpus, s, w, bm, tcfg, sz.batch_size, progress),
-            "prior motion": lambda s: cache.ensure_prior_motion(corpus, s, w1, pmc, tcfg, sz.batch_size, progress),
-            "CVAE": lambda s: ensure_cvae(corpus, s, sz, progress),
-            "CVAE (ours)": lambda s: ensure_speech_prior(corpus, s, sz, progress)}
-    in_workers = {"CVAE": ensure_cvae, "CVAE (ours)": ensure_speech_prior}
-    for family, ensure in make.items():
-        if family == "CVAE":  # first our CVAE's BLSTM mean paths, here (as notebook 05 trains them), then every
-            for s in sorted(set(TABLE_SETUPS["CVAE (ours)"].values())):  # setup of both CVAE families in a worker
-                try:
-                    cache.ensure_blstm(corpus, s, w, bm, tcfg, sz.batch_size, progress)
-                except NoData:
-                    pass  # said below, by our CVAE's own call
-            parallel.ensure_all([partial(in_workers[f], str(corpus_dir(corpus)), s, sz, False) for f in in_workers
-                                 for s in sorted(set(TABLE_SETUPS[f].values()))])
+    means = sorted(set(TABLE_SETUPS["CVAE (ours)"].values()))
+    calls = {"BLSTM": (cache.ensure_blstm, [*TABLE_SETUPS["BLSTM"].values(), *means], w, bm, tcfg, sz.batch_size),
+             "prior motion": (cache.ensure_prior_motion, sorted(set(TABLE_SETUPS["prior motion"].values())), w1, pmc,
+                              tcfg, sz.batch_size),
+             "CVAE": (ensure_cvae, sorted(set(TABLE_SETUPS["CVAE"].values())), sz),
+             "CVAE (ours)": (ensure_speech_prior, means, sz)}  # after the BLSTMs: they are its mean paths
+    for phase in (("BLSTM", "prior motion", "CVAE"), ("CVAE (ours)",)):
+        parallel.ensure_all([j for f in phase for j in parallel.setup_jobs(calls[f][0], corpus, *calls[f][1:])])
+    for family, (ensure, setups, *args) in calls.items():
+        ready, problems = parallel.load_setups(ensure, corpus, setups, *args)
         for s in sorted(set(TABLE_SETUPS[family].values())):
-            try:
-                out[family][s] = ensure(s)[0]
-            except NoData as e:  # a setup without data is left out
-                print(f"{family} {s}: {e.problem}")
+            if s in ready:
+                out[family][s] = ready[s][0]
+            else:  # a setup without data is left out
+                print(f"{family} {s}: {problems[s]}")
     return out
 
 

@@ -9,6 +9,10 @@ that trains a model into the checkpoint cache (or finds it there), such as
 own process, which loads the checkpoint. A job always runs on one thread, whatever `workers` is, so its
 weights do not depend on how many ran beside it. The workers are spawned, not forked: a script that calls
 this (or `evaluation.scoring.ensure_models`) keeps its top-level work under `if __name__ == "__main__":`.
+
+`ensure_setups` is the notebooks' use of it: one family's setups in workers, the combined setups (twice the data)
+first so that the two cores finish together, then each loaded in the caller's process. Every notebook that needs
+a model trains it this way, so a checkpoint holds the same weights whichever notebook happened to train it.
 """
 
 from __future__ import annotations
@@ -16,10 +20,13 @@ from __future__ import annotations
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor
+from functools import partial
 from typing import Callable
 
 from headpose_lib.core.errors import HeadposeError
+from headpose_lib.core.paths import corpus_dir
 from headpose_lib.corpus.splits import NoData
+from headpose_lib.models.registry import SETUPS
 
 
 def default_workers() -> int:
@@ -64,3 +71,34 @@ def ensure_all(jobs: list[Callable], workers: int | None = None) -> list[str | N
                 raise HeadposeError(out[1], out[2])
             notes.append(None if out is None else out[2])
     return notes
+
+
+def largest_first(setups) -> list[str]:
+    """The setups ordered by how many actors they pool, the combined ones first (stable otherwise)."""
+    return sorted(setups, key=lambda s: -len(SETUPS[s][1]))
+
+
+def setup_jobs(ensure: Callable, corpus, setups, *args) -> list[Callable]:
+    """The jobs ensure(corpus, setup, *args, progress=False) of every setup for `ensure_all`, `largest_first`."""
+    root = str(corpus_dir(corpus))
+    return [partial(ensure, root, s, *args, progress=False) for s in largest_first(setups)]
+
+
+def load_setups(ensure: Callable, corpus, setups, *args) -> tuple[dict, dict]:
+    """ensure(corpus, setup, *args) here for every setup, once its job has run: it finds the checkpoint and loads it.
+
+    Returns (setup -> what ensure returns, such as (model, checkpoint); setup -> the problem of a setup without data).
+    """
+    ready, problems = {}, {}
+    for s in setups:
+        try:
+            ready[s] = ensure(str(corpus_dir(corpus)), s, *args)
+        except NoData as e:
+            problems[s] = e.problem
+    return ready, problems
+
+
+def ensure_setups(ensure: Callable, corpus, setups, *args, workers: int | None = None) -> tuple[dict, dict]:
+    """Every setup of one family trained in workers (`setup_jobs`), then loaded here (`load_setups`)."""
+    ensure_all(setup_jobs(ensure, corpus, setups, *args), workers)
+    return load_setups(ensure, corpus, setups, *args)

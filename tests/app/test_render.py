@@ -15,7 +15,7 @@ SMALL = ["--size", "160x120", "--quiet"]
 @pytest.fixture()
 def files(tmp_path):
     """A second of speech, a speaker's motion (CSV) and three listener samples (NPZ)."""
-    wav = write_wav(tmp_path / "speech.wav", (0.2 * np.sin(np.arange(16000) / 5.0)).astype(np.float32))
+    write_wav(tmp_path / "speech.wav", (0.2 * np.sin(np.arange(16000) / 5.0)).astype(np.float32))
     t = np.arange(59)[:, None]
     write_motion(tmp_path / "speaker.csv", np.hstack([5 * np.sin(t / 9), 8 * np.cos(t / 7), 0 * t]))
     write_motion(tmp_path / "listener.npz", np.random.default_rng(0).normal(0, 3, (3, 59, 3)))

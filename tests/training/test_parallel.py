@@ -8,8 +8,11 @@ import torch
 
 from headpose_lib.core.errors import HeadposeError
 from headpose_lib.core.paths import checkpoints_dir
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.corpus.splits import NoData
+from headpose_lib.features.store import ensure_features
 from headpose_lib.models import cvae
+from headpose_lib.models.blstm import BLSTMConfig
 from headpose_lib.models.windows import WindowConfig
 from headpose_lib.training import cache, parallel
 from headpose_lib.training.protocol import TrainConfig
@@ -67,3 +70,35 @@ def test_a_model_trained_in_a_worker_is_the_one_trained_here_on_one_thread(tiny_
         torch.set_num_threads(threads)
     for (name, a), b in zip(trained_there.state_dict().items(), here.state_dict().values()):
         assert torch.equal(a, b), name
+
+
+def ensure_or_not(corpus, setup, tag, progress=True):
+    """An ensure function: a setup without data for listener_B, else (setup, tag, progress)."""
+    if setup == "listener_B":
+        raise NoData(corpus, f"setup {setup} has no train utterances")
+    return setup, tag, progress
+
+
+def test_the_combined_setups_start_first_and_every_setup_is_loaded_here():
+    assert parallel.largest_first(["speaker_A", "listener_AB", "listener_B", "speaker_AB"]) == \
+        ["listener_AB", "speaker_AB", "speaker_A", "listener_B"]
+    jobs = parallel.setup_jobs(ensure_or_not, "some/corpus", ["speaker_A", "speaker_AB"], "x")
+    assert [j.args[1:] for j in jobs] == [("speaker_AB", "x"), ("speaker_A", "x")]
+    assert all(j.keywords == {"progress": False} for j in jobs)  # no progress bars from the workers
+    ready, problems = parallel.ensure_setups(ensure_or_not, "some/corpus", ["speaker_A", "listener_B"], "x", workers=1)
+    assert ready == {"speaker_A": ("speaker_A", "x", True)}  # the call here, with its default progress
+    assert problems == {"listener_B": "setup listener_B has no train utterances"}
+
+
+def test_setups_train_in_the_workers_and_are_only_loaded_here(corpus_copy, monkeypatch):
+    def no_training_here(*a, **k):
+        raise AssertionError("trained in the calling process")
+
+    ensure_prepared(corpus_copy), ensure_features(corpus_copy), ensure_splits(corpus_copy)  # as a notebook does first
+    monkeypatch.setattr(cache, "train", no_training_here)  # the spawned workers do not see this
+    tcfg = TrainConfig(max_epochs=1, seed=0)
+    ready, problems = parallel.ensure_setups(cache.ensure_blstm, corpus_copy, ["speaker_A", "speaker_AB"], WCFG,
+                                             BLSTMConfig(n_hidden=4, n_layers=1, span_k=5), tcfg, 64)
+    assert problems == {} and sorted(ready) == ["speaker_A", "speaker_AB"]
+    assert all(len(ck["history"]) == 1 and ck["path"].startswith(str(checkpoints_dir(corpus_copy)))
+               for _, ck in ready.values())
