@@ -4,7 +4,8 @@ Notebooks 05-08 train one seed per model at CI size, and give their headline fig
 over the test utterances. Training three seeds of every model would not fit the notebooks' time, so this bench
 does it for the BLSTM setups of notebook 05 at its defaults: test MSE over the mean pose's, per seed (the
 paper's recombination), their mean and standard deviation, and seed 0's 95% bootstrap interval over the test
-utterances for comparison. Models land in the corpus's checkpoint cache, seed 0 being notebook 05's own.
+utterances for comparison. Models land in the corpus's checkpoint cache, trained as notebook 05 trains them
+(in worker processes, `parallel.ensure_setups`), seed 0 being notebook 05's own.
 
     OMP_NUM_THREADS=2 .venv/bin/python bench/bench_seeds.py                 # the quick corpus, seeds 0 1 2
     OMP_NUM_THREADS=2 .venv/bin/python bench/bench_seeds.py --setups speaker_AB --seeds 0 1 2 3 4
@@ -23,7 +24,7 @@ from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.evaluation import metrics, recombination
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models import blstm, registry, windows
-from headpose_lib.training import cache
+from headpose_lib.training import cache, parallel
 from headpose_lib.training.protocol import TrainConfig
 
 
@@ -50,17 +51,20 @@ def main(argv=None) -> None:
     prepared, store, split = ensure_prepared(args.corpus), ensure_features(args.corpus), ensure_splits(args.corpus)
     wcfg = windows.WindowConfig(n_steps=64, span_k=9, hop=8)          # notebook 05's defaults
     mcfg = blstm.BLSTMConfig(n_hidden=32, n_layers=2, span_k=9)
+    models = {}
+    for seed in args.seeds:  # every setup of a seed in worker processes, as notebook 05 trains them
+        t0 = time.perf_counter()
+        ready, _ = parallel.ensure_setups(cache.ensure_blstm, args.corpus, args.setups, wcfg, mcfg,
+                                          TrainConfig(patience=2, max_epochs=8, seed=seed), 32)
+        models.update({(s, seed): m for s, (m, _) in ready.items()})
+        print(f"  seed {seed}: {len(ready)} models ready in {time.perf_counter() - t0:.0f} s", flush=True)
     print(f"{'setup':<12} {'MSE / mean pose per seed':<32} {'mean':>6} {'sd':>6}   seed 0: 95% over test utterances")
     for setup in args.setups:
         ratios, interval = [], None
         for seed in args.seeds:
-            t0 = time.perf_counter()
-            model, _ = cache.ensure_blstm(args.corpus, setup, wcfg, mcfg, TrainConfig(patience=2, max_epochs=8, seed=seed),
-                                          32, progress=False)
-            per = per_utterance_errors(model, prepared, store, split, setup, wcfg)
+            per = per_utterance_errors(models[setup, seed], prepared, store, split, setup, wcfg)
             ratios.append(per[0].sum() / per[1].sum())
             interval = metrics.bootstrap_ratio(*per, 1000, 0) if seed == args.seeds[0] else interval
-            print(f"  {setup} seed {seed}: {ratios[-1]:.3f} ({time.perf_counter() - t0:.0f} s)", flush=True)
         r = np.array(ratios)
         print(f"{setup:<12} {' '.join(f'{x:.3f}' for x in r):<32} {r.mean():>6.3f} {r.std(ddof=1) if len(r) > 1 else 0:>6.3f}"
               f"   [{interval[0]:.3f}, {interval[1]:.3f}]")

@@ -134,8 +134,8 @@ def ensure_models(corpus, sz: Sizes) -> dict[str, dict]:
     """The trained models of each family by setup, with their window configurations.
 
     Each family trains in worker processes on one thread each, two at a time on two cores, as notebooks 05-07
-    train them (`parallel.ensure_setups`): first the BLSTMs, with the combined ones our CVAE's mean paths use,
-    and the prior-motion models, then both CVAE families. "CVAE (ours)" is our sequence CVAE with its speech
+    train them (`training/parallel.py`): first the BLSTMs, with the combined ones our CVAE's mean paths use,
+    the prior-motion models and the paper's CVAE, then our CVAE on those mean paths. "CVAE (ours)" is our sequence CVAE with its speech
     prior (`models/speech_prior.py`), fitted in the same worker.
     """
     tcfg, w, w1, bm, pmc, cm = _configs(sz)
@@ -146,8 +146,8 @@ def ensure_models(corpus, sz: Sizes) -> dict[str, dict]:
                               tcfg, sz.batch_size),
              "CVAE": (ensure_cvae, sorted(set(TABLE_SETUPS["CVAE"].values())), sz),
              "CVAE (ours)": (ensure_speech_prior, means, sz)}  # after the BLSTMs: they are its mean paths
-    for phase in (("BLSTM", "prior motion", "CVAE"), ("CVAE (ours)",)):
-        parallel.ensure_all([j for f in phase for j in parallel.setup_jobs(calls[f][0], corpus, *calls[f][1:])])
+    jobs = {f: parallel.setup_jobs(ensure, corpus, *rest) for f, (ensure, *rest) in calls.items()}
+    parallel.ensure_all(jobs["BLSTM"] + jobs["prior motion"] + jobs["CVAE"], then=jobs["CVAE (ours)"])
     for family, (ensure, setups, *args) in calls.items():
         ready, problems = parallel.load_setups(ensure, corpus, setups, *args)
         for s in sorted(set(TABLE_SETUPS[family].values())):

@@ -49,27 +49,29 @@ def _run(job: Callable) -> tuple[str, str | None, str] | None:
     return None
 
 
-def ensure_all(jobs: list[Callable], workers: int | None = None) -> list[str | None]:
+def ensure_all(jobs: list[Callable], workers: int | None = None, then: list[Callable] = ()) -> list[str | None]:
     """Run every job (training into the checkpoint cache), `workers` at once, each on one thread.
 
-    Returns per job None, or the problem of a setup without data (no error here: the caller's own call says
-    so); any other bad input is raised as the worker met it.
+    The jobs in `then` start once all of `jobs` have finished (say, models trained on top of theirs), in the
+    same worker processes. Returns per job None, or the problem of a setup without data (no error here: the
+    caller's own call says so); any other bad input is raised as the worker met it.
     """
-    if not jobs:
+    if not jobs and not then:
         return []
-    workers = min(len(jobs), workers or default_workers())
+    workers = min(max(len(jobs), len(then)), workers or default_workers())
     ctx = multiprocessing.get_context("spawn")  # no fork of a process that already runs torch threads
+    notes = []
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_one_thread) as pool:
-        futures = [pool.submit(_run, job) for job in jobs]
-        notes = []
-        for job, f in zip(jobs, futures):
-            try:
-                out = f.result()
-            except Exception as e:  # a worker that died (memory, a signal) or a bug: say which job
-                raise HeadposeError(None, f"training in a worker process failed ({job}): {e!r}") from e
-            if out is not None and out[0] == "error":
-                raise HeadposeError(out[1], out[2])
-            notes.append(None if out is None else out[2])
+        for phase in (jobs, then):
+            futures = [pool.submit(_run, job) for job in phase]
+            for job, f in zip(phase, futures):
+                try:
+                    out = f.result()
+                except Exception as e:  # a worker that died (memory, a signal) or a bug: say which job
+                    raise HeadposeError(None, f"training in a worker process failed ({job}): {e!r}") from e
+                if out is not None and out[0] == "error":
+                    raise HeadposeError(out[1], out[2])
+                notes.append(None if out is None else out[2])
     return notes
 
 

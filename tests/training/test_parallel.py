@@ -1,6 +1,7 @@
 """Training in worker processes: one thread each, the same weights as a one-thread run here, errors brought back."""
 
 import os
+import time
 from functools import partial
 
 import pytest
@@ -26,6 +27,18 @@ def record_threads(path):
     path.write_text(f"{os.getpid()} {torch.get_num_threads()}")
 
 
+def record_slowly(path):
+    """A job that takes a while before it writes its file."""
+    time.sleep(0.3)
+    record_threads(path)
+
+
+def all_there(paths):
+    """A job of the second phase: the first phase's files must all be written."""
+    if not all(p.is_file() for p in paths):
+        raise HeadposeError(None, "started before the first phase had finished")
+
+
 def fail(kind):
     """A job that meets bad input (or a setup without data, or a bug)."""
     if kind == "no data":
@@ -41,6 +54,14 @@ def test_each_job_runs_in_its_own_process_on_one_thread(tmp_path):
     seen = [p.read_text().split() for p in paths]
     assert all(threads == "1" for _, threads in seen)
     assert all(int(pid) != os.getpid() for pid, _ in seen)
+
+
+def test_the_second_phase_starts_when_the_first_has_finished(tmp_path):
+    paths = [tmp_path / f"{i}.txt" for i in range(3)]
+    then = [partial(all_there, paths)] * 2
+    assert parallel.ensure_all([partial(record_slowly, p) for p in paths], workers=2, then=then) == [None] * 5
+    with pytest.raises(HeadposeError, match="before the first phase"):
+        parallel.ensure_all([], workers=2, then=[partial(all_there, [tmp_path / "missing.txt"])])
 
 
 def test_errors_come_back_with_their_file_and_problem():
