@@ -1,4 +1,4 @@
-"""Several models trained at once, each in its own process on one thread: the notebooks' CVAEs on two cores.
+"""Several models trained at once, each in its own process on one thread: the notebooks' models on two cores.
 
 At the notebooks' sizes a second torch thread speeds a training run up by only a fifth, while a second run
 beside it has the other core (`bench/bench_parallel.py`, notebook 07's CVAEs: speaker_AB in 51 s on one thread
