@@ -82,6 +82,7 @@ def main(argv=None) -> None:
     corpus = load_corpus(args.corpus)
     prepared, store, split = ensure_prepared(args.corpus), ensure_features(args.corpus), ensure_splits(args.corpus)
     sz = scoring.Sizes()  # notebook 07's defaults, so its cached checkpoints are these
+    scoring.ensure_models(args.corpus, sz)  # notebook 07's models, trained as it trains them (in workers) unless cached
     w = windows.WindowConfig(n_steps=sz.n_steps, span_k=sz.span_k, hop=sz.train_hop)
     tcfg = TrainConfig(patience=sz.patience, max_epochs=sz.max_epochs, seed=sz.seed)
     paper_cfg = cvae.CVAEConfig(n_latent=sz.n_latent, n_hidden=sz.n_hidden, n_layers=sz.n_layers,
