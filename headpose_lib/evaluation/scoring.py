@@ -135,8 +135,8 @@ def ensure_models(corpus, sz: Sizes) -> dict[str, dict]:
 
     Each family trains in worker processes on one thread each, two at a time on two cores, as notebooks 05-07
     train them (`training/parallel.py`): first the BLSTMs, with the combined ones our CVAE's mean paths use,
-    the prior-motion models and the paper's CVAE, then our CVAE on those mean paths. "CVAE (ours)" is our sequence CVAE with its speech
-    prior (`models/speech_prior.py`), fitted in the same worker.
+    the prior-motion models and the paper's CVAE, then our CVAE on those mean paths. "CVAE (ours)" is our
+    sequence CVAE with its speech prior (`models/speech_prior.py`), fitted in the same worker.
     """
     tcfg, w, w1, bm, pmc, cm = _configs(sz)
     out = {"BLSTM": {}, "prior motion": {}, "CVAE": {}, "CVAE (ours)": {}, "window": w}
