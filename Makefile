@@ -16,12 +16,10 @@ export OMP_NUM_THREADS ?= 2
 
 install: $(STAMP)
 
-# --no-compile: Python compiles each module when it is first imported instead of every file of every package
-# now (about 20 s less on two cores; the modules that are never imported are never compiled)
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --no-compile torch==2.13.0
-	$(PY) -m pip install --quiet --no-compile -e '.[dev]'
+	$(PY) -m pip install --quiet torch==2.13.0
+	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
 corpus: install
