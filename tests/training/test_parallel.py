@@ -48,20 +48,15 @@ def fail(kind):
     raise RuntimeError("a bug")
 
 
-def test_each_job_runs_in_its_own_process_on_one_thread(tmp_path):
+def test_each_job_runs_in_its_own_process_on_one_thread_and_the_second_phase_after_the_first(tmp_path):
     paths = [tmp_path / f"{i}.txt" for i in range(3)]
-    assert parallel.ensure_all([partial(record_threads, p) for p in paths], workers=2) == [None] * 3
+    then = [partial(all_there, paths)] * 2  # would meet a missing file if it started with the slow first phase
+    assert parallel.ensure_all([partial(record_slowly, p) for p in paths], workers=2, then=then) == [None] * 5
     seen = [p.read_text().split() for p in paths]
     assert all(threads == "1" for _, threads in seen)
     assert all(int(pid) != os.getpid() for pid, _ in seen)
-
-
-def test_the_second_phase_starts_when_the_first_has_finished(tmp_path):
-    paths = [tmp_path / f"{i}.txt" for i in range(3)]
-    then = [partial(all_there, paths)] * 2
-    assert parallel.ensure_all([partial(record_slowly, p) for p in paths], workers=2, then=then) == [None] * 5
-    with pytest.raises(HeadposeError, match="before the first phase"):
-        parallel.ensure_all([], workers=2, then=[partial(all_there, [tmp_path / "missing.txt"])])
+    with pytest.raises(HeadposeError, match="before the first phase"):  # what a second phase started too early meets
+        all_there(paths + [tmp_path / "missing.txt"])
 
 
 def test_errors_come_back_with_their_file_and_problem():
@@ -106,7 +101,7 @@ def test_the_combined_setups_start_first_and_every_setup_is_loaded_here():
     jobs = parallel.setup_jobs(ensure_or_not, "some/corpus", ["speaker_A", "speaker_AB"], "x")
     assert [j.args[1:] for j in jobs] == [("speaker_AB", "x"), ("speaker_A", "x")]
     assert all(j.keywords == {"progress": False} for j in jobs)  # no progress bars from the workers
-    ready, problems = parallel.ensure_setups(ensure_or_not, "some/corpus", ["speaker_A", "listener_B"], "x", workers=1)
+    ready, problems = parallel.load_setups(ensure_or_not, "some/corpus", ["speaker_A", "listener_B"], "x")
     assert ready == {"speaker_A": ("speaker_A", "x", True)}  # the call here, with its default progress
     assert problems == {"listener_B": "setup listener_B has no train utterances"}
 
