@@ -54,9 +54,9 @@ def main(argv=None) -> None:
     models = {}
     for seed in args.seeds:  # every setup of a seed in worker processes, as notebook 05 trains them
         t0 = time.perf_counter()
-        ready, _ = parallel.ensure_setups(cache.ensure_blstm, args.corpus, args.setups, wcfg, mcfg,
-                                          TrainConfig(patience=2, max_epochs=8, seed=seed), 32)
-        models.update({(s, seed): m for s, (m, _) in ready.items()})
+        ready = parallel.ensure_setups(cache.ensure_blstm, args.corpus, args.setups, wcfg, mcfg,
+                                       TrainConfig(patience=2, max_epochs=8, seed=seed), 32)[0]
+        models.update({(s, seed): m for s, m in ready.items()})
         print(f"  seed {seed}: {len(ready)} models ready in {time.perf_counter() - t0:.0f} s", flush=True)
     print(f"{'setup':<12} {'MSE / mean pose per seed':<32} {'mean':>6} {'sd':>6}   seed 0: 95% over test utterances")
     for setup in args.setups:

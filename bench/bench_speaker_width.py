@@ -20,19 +20,12 @@ import json
 import time
 from dataclasses import replace
 
-import numpy as np
-
 from headpose_lib.app import paper, paper_eval
 from headpose_lib.core.paths import REPO_ROOT
 from headpose_lib.corpus import stats
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
+from headpose_lib.evaluation import sampling
 from headpose_lib.features.store import ensure_features
-
-
-def cells_within(table: dict, mean: dict) -> tuple[int, np.ndarray]:
-    """How many of a group's 6 delta cells lie within 25% of the conditional mean's, and the ratios (2, 3)."""
-    r = stats.as_array({"g": table})[0] / stats.as_array({"g": mean})[0]
-    return int((np.abs(r - 1) <= 0.25).sum()), r
 
 
 def main(argv=None) -> None:
@@ -53,13 +46,15 @@ def main(argv=None) -> None:
         wall = time.perf_counter() - t0
         s = paper_eval.score_model(root, prepared, store, split, "blstm", setup, ckpt["path"], cfg)
         after = s["over_floor_by_part"]["after it"]
-        cells = {g: cells_within(v["table"], mean[g]) for g, v in s["groups"].items()}
+        ratios = {g: stats.ratio_table({**mean, g: v["table"]}, mean)[stats.GROUPS.index(g)]  # (2 deltas, 3 axes)
+                  for g, v in s["groups"].items()}
         print(f"{setup} at {args.hidden} units: {len(ckpt['history'])} epochs, best val "
               f"{min(r['val_loss'] for r in ckpt['history']):.4f} ({wall / 60:.1f} min here); test MSE / floor "
               f"{s['over_floor']:.3f} [{s['over_floor_ci'][0]:.3f}, {s['over_floor_ci'][1]:.3f}], blind to the bob's side "
               f"{s['over_floor_blind_to_bob_side']:.3f}, after the first window and blind to it "
               f"{after['over_floor_blind_to_bob_side']:.3f}; cells within 25% of the conditional mean's "
-              + ", ".join(f"{g} {n} of 6 ({' '.join(f'{x:.2f}' for x in r.ravel())})" for g, (n, r) in cells.items()),
+              + ", ".join(f"{g} {sampling.cells_within(r)} of 6 ({' '.join(f'{x:.2f}' for x in r.ravel())})"
+                         for g, r in ratios.items()),
               flush=True)
 
 

@@ -149,10 +149,10 @@ def ensure_models(corpus, sz: Sizes) -> dict[str, dict]:
     jobs = {f: parallel.setup_jobs(ensure, corpus, *rest) for f, (ensure, *rest) in calls.items()}
     parallel.ensure_all(jobs["BLSTM"] + jobs["prior motion"] + jobs["CVAE"], then=jobs["CVAE (ours)"])
     for family, (ensure, setups, *args) in calls.items():
-        ready, problems = parallel.load_setups(ensure, corpus, setups, *args)
+        models, _, problems = parallel.load_setups(ensure, corpus, setups, *args)
         for s in sorted(set(TABLE_SETUPS[family].values())):
-            if s in ready:
-                out[family][s] = ready[s][0]
+            if s in models:
+                out[family][s] = models[s]
             else:  # a setup without data is left out
                 print(f"{family} {s}: {problems[s]}")
     return out

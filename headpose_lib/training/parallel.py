@@ -86,21 +86,22 @@ def setup_jobs(ensure: Callable, corpus, setups, *args) -> list[Callable]:
     return [partial(ensure, root, s, *args, progress=False) for s in largest_first(setups)]
 
 
-def load_setups(ensure: Callable, corpus, setups, *args) -> tuple[dict, dict]:
+def load_setups(ensure: Callable, corpus, setups, *args) -> tuple[dict, dict, dict]:
     """ensure(corpus, setup, *args) here for every setup, once its job has run: it finds the checkpoint and loads it.
 
-    Returns (setup -> what ensure returns, such as (model, checkpoint); setup -> the problem of a setup without data).
+    Returns (setup -> model, setup -> checkpoint, setup -> the problem of a setup without data).
     """
-    ready, problems = {}, {}
+    root = str(corpus_dir(corpus))
+    models, ckpts, problems = {}, {}, {}
     for s in setups:
         try:
-            ready[s] = ensure(str(corpus_dir(corpus)), s, *args)
+            models[s], ckpts[s] = ensure(root, s, *args)
         except NoData as e:
             problems[s] = e.problem
-    return ready, problems
+    return models, ckpts, problems
 
 
-def ensure_setups(ensure: Callable, corpus, setups, *args, workers: int | None = None) -> tuple[dict, dict]:
+def ensure_setups(ensure: Callable, corpus, setups, *args, workers: int | None = None) -> tuple[dict, dict, dict]:
     """Every setup of one family trained in workers (`setup_jobs`), then loaded here (`load_setups`)."""
     ensure_all(setup_jobs(ensure, corpus, setups, *args), workers)
     return load_setups(ensure, corpus, setups, *args)

@@ -89,10 +89,10 @@ def test_a_model_trained_in_a_worker_is_the_one_trained_here_on_one_thread(tiny_
 
 
 def ensure_or_not(corpus, setup, tag, progress=True):
-    """An ensure function: a setup without data for listener_B, else (setup, tag, progress)."""
+    """An ensure function: a setup without data for listener_B, else a model and checkpoint (setup, (tag, progress))."""
     if setup == "listener_B":
         raise NoData(corpus, f"setup {setup} has no train utterances")
-    return setup, tag, progress
+    return setup, (tag, progress)
 
 
 def test_the_combined_setups_start_first_and_every_setup_is_loaded_here():
@@ -101,8 +101,8 @@ def test_the_combined_setups_start_first_and_every_setup_is_loaded_here():
     jobs = parallel.setup_jobs(ensure_or_not, "some/corpus", ["speaker_A", "speaker_AB"], "x")
     assert [j.args[1:] for j in jobs] == [("speaker_AB", "x"), ("speaker_A", "x")]
     assert all(j.keywords == {"progress": False} for j in jobs)  # no progress bars from the workers
-    ready, problems = parallel.load_setups(ensure_or_not, "some/corpus", ["speaker_A", "listener_B"], "x")
-    assert ready == {"speaker_A": ("speaker_A", "x", True)}  # the call here, with its default progress
+    models, ckpts, problems = parallel.load_setups(ensure_or_not, "some/corpus", ["speaker_A", "listener_B"], "x")
+    assert models == {"speaker_A": "speaker_A"} and ckpts == {"speaker_A": ("x", True)}  # here, with its default progress
     assert problems == {"listener_B": "setup listener_B has no train utterances"}
 
 
@@ -113,8 +113,8 @@ def test_setups_train_in_the_workers_and_are_only_loaded_here(corpus_copy, monke
     ensure_prepared(corpus_copy), ensure_features(corpus_copy), ensure_splits(corpus_copy)  # as a notebook does first
     monkeypatch.setattr(cache, "train", no_training_here)  # the spawned workers do not see this
     tcfg = TrainConfig(max_epochs=1, seed=0)
-    ready, problems = parallel.ensure_setups(cache.ensure_blstm, corpus_copy, ["speaker_A", "speaker_AB"], WCFG,
-                                             BLSTMConfig(n_hidden=4, n_layers=1, span_k=5), tcfg, 64)
-    assert problems == {} and sorted(ready) == ["speaker_A", "speaker_AB"]
+    models, ckpts, problems = parallel.ensure_setups(cache.ensure_blstm, corpus_copy, ["speaker_A", "speaker_AB"], WCFG,
+                                                    BLSTMConfig(n_hidden=4, n_layers=1, span_k=5), tcfg, 64)
+    assert problems == {} and sorted(models) == sorted(ckpts) == ["speaker_A", "speaker_AB"]
     assert all(len(ck["history"]) == 1 and ck["path"].startswith(str(checkpoints_dir(corpus_copy)))
-               for _, ck in ready.values())
+               for ck in ckpts.values())
