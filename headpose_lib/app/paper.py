@@ -4,8 +4,9 @@ It generates the `paper` profile corpus (3600 utterances), prepares it and cache
 the eleven models of Tables 2-4 (four single-actor BLSTMs and the two combined ones, the prior-motion
 models of Table 3, the CVAEs of Table 4) with the paper's window (n = 129, k = 9) and the full protocol of
 section 5, and scores each on the held-out test split as it lands. Every model's entry in results.json
-records its settings, the commit, the corpus fingerprint, a fingerprint of the training code and its wall
-time; a model whose entry matches the current settings, code and corpus, and whose shipped checkpoint is
+records its settings, the commit, the corpus fingerprint, a fingerprint of the training code, its epochs'
+times summed (`train_seconds`, over every session that ran it) and the wall time of the process that finished
+it (`wall_s`); a model whose entry matches the current settings, code and corpus, and whose shipped checkpoint is
 there, is not trained again. The shipped checkpoints (`results/paper/models/<family>-<setup>.pt`) hold
 float16 weights and what prediction needs, no optimizer state, and every number is computed from them.
 Once all eleven are there, every model is scored again and the evaluation and REPORT.md are written, all by
@@ -252,6 +253,12 @@ def save_results(res: dict, out: Path = RESULTS) -> None:
     write_text(out / "results.json", json.dumps(res, indent=1, sort_keys=False, default=float) + "\n")
 
 
+def in_run_order(models: dict) -> dict:
+    """results.json's models in the order the run trains them (the paper's, ours, the causal ones), others after."""
+    order = {f"{f}/{s}": i for i, (f, s) in enumerate(MODELS + OURS + LIVE)}
+    return dict(sorted(models.items(), key=lambda kv: order.get(kv[0], len(order))))
+
+
 def is_current(entry: dict | None, cfg: PaperConfig, corpus_fp: str, code_fp: str, path: Path) -> bool:
     """Whether a model's recorded entry still stands for the current settings, corpus and code."""
     return bool(entry) and path.is_file() and entry.get("settings") == cfg.training_settings(entry.get("family"),
@@ -286,7 +293,7 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
     for family, setup in todo:
         key, path = f"{family}/{setup}", model_path(out, family, setup)
         if current(family, setup):
-            print(f"{key}: current (trained in {res['models'][key]['wall_s'] / 60:.1f} min), not trained again")
+            print(f"{key}: current (trained in {res['models'][key]['train_seconds'] / 60:.1f} min), not trained again")
             continue
         left = len([m for m in todo if not current(*m)])
         eta = (time.perf_counter() - t_run) / done * left if done else None
@@ -311,6 +318,7 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
             "test": paper_eval.score_model(root, prepared, store, split, family, setup, path, cfg),
         }
         res["models"][key]["train_windows_per_epoch"] = paper_eval.windows_per_epoch(prepared, split, family, setup, cfg)
+        res["models"] = in_run_order(res["models"])  # a model trained again keeps its place in the report
         save_results(res, out)
         done += 1
         print(f"{key}: {len(h)} epochs in {wall / 60:.1f} min, best validation loss {ckpt['val_loss']:.4f}", flush=True)

@@ -26,6 +26,7 @@ PAPER_SETUPS = {  # which of our models fills each group of the paper's table
              "listener_B": "listener_AB"},
 }
 PAPER_SETUPS["sequence_cvae"] = PAPER_SETUPS["speech_prior"] = PAPER_SETUPS["cvae"]
+BUDGET_MIN = 40  # issue 12: no model trains for more than 40 minutes on this machine
 
 
 def family_table(res: dict, family: str) -> dict | None:
@@ -147,7 +148,7 @@ def claims(res: dict) -> list[tuple[str, str, str]]:
             out.append(("The CVAE's delta statistics are the closest to the corpus (section 7.3)",
                         verdict_of(min(d, key=d.get) == "cvae"),
                         "mean |log ratio| to the recorded test utterances: " + ", ".join(f"{f} {v:.2f}" for f, v in d.items())))
-    return out + cvae_goals(res)
+    return out + cvae_goals(res) + budget_claims(res)
 
 
 def cvae_goals(res: dict) -> list[tuple[str, str, str]]:
@@ -296,8 +297,8 @@ the paper's 7e4-3e5), batches of 128 under bfloat16 autocast. `bench/bench_autoc
 CI size, three seeds, each run's best weights scored in float32) finds the precision harmless: bfloat16 moves
 the validation loss by +0.0002 against a seed sd of 0.014. The batch is not free under a cap: batch 128 in the
 same 8 epochs, a quarter of the updates, costs +0.017, about one seed sd. The paper-scale runs have no epoch cap
-and go on until the protocol ends; whether the batch costs anything there is not measured. The wall time of
-every model is in the table. The causal models of notebook 09
+and go on until the protocol ends; whether the batch costs anything there is not measured. The training time of
+every model is in the table, and the claims say which exceed 40 minutes. The causal models of notebook 09
 (our addition) use the same window, hop, batch and protocol, with 64 units in their one direction: as many as
 the BLSTM's two directions together.
 
@@ -362,6 +363,38 @@ def mse_cells(t: dict) -> str:
             f"[{t['over_mean_pose_ci'][0]:.2f}, {t['over_mean_pose_ci'][1]:.2f}] | {fl}")
 
 
+TIMING = ("Training is the sum of the epochs' times (each epoch's training and validation), over every session that "
+          "ran the model: a resumed run's last process (`wall_s` in results.json) saw only its own epochs. Time per "
+          "epoch is that sum over the epochs; one model's epochs cost the same work, so a slow one was slowed by "
+          "what else the machine was running.")
+
+
+def training_minutes(e: dict) -> float:
+    """A model's training time in minutes: its epochs' times summed over every session that ran it."""
+    return e["train_seconds"] / 60
+
+
+def timing(e: dict) -> str:
+    """The training (min) and s / epoch cells of a model's row."""
+    return f"{training_minutes(e):.1f} | {e['train_seconds'] / max(e['epochs'], 1):.0f}"
+
+
+def budget_claims(res: dict) -> list[tuple[str, str, str]]:
+    """Issue 12's budget, every model of Tables 2-4 within BUDGET_MIN minutes of training; and ours beside it."""
+    out = []
+    for name, keep in (("Every model of Tables 2-4 (with the combined BLSTMs) trains within", lambda f: f in TABLES),
+                       ("Our additions (notebooks 07 and 09) train within", lambda f: f not in TABLES)):
+        mins = {k: training_minutes(e) for k, e in res["models"].items() if keep(e["family"])}
+        if not mins:
+            continue
+        over = {k: v for k, v in mins.items() if v > BUDGET_MIN}
+        longest = max(mins, key=mins.get)
+        out.append((f"{name} {BUDGET_MIN} minutes on this machine (issue 12's goal)", verdict_of(not over),
+                    (", ".join(f"{k} {v:.1f}" for k, v in sorted(over.items(), key=lambda kv: -kv[1])) + " min over it"
+                     if over else f"the longest {longest} {mins[longest]:.1f} min") + f"; {len(mins)} models"))
+    return out
+
+
 def write_report(res: dict, out: Path) -> Path:
     """REPORT.md and the figures beside it."""
     paper = load_paper_tables()
@@ -370,20 +403,21 @@ def write_report(res: dict, out: Path) -> Path:
              f"Written by `make paper` (`headpose paper`) from `results.json`; corpus `{res['corpus']['path']}` "
              f"(fingerprint {res['corpus']['fingerprint'][:12]}, splits {res['corpus']['splits']}).", "",
              "## Models", "",
-             "| model | epochs | wall (min) | windows / epoch | best val | test MSE [95%] | / mean pose [95%] | / best achievable [95%] | size (kB) | commit |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| model | epochs | training (min) | s / epoch | windows / epoch | best val | test MSE [95%] | / mean pose [95%] | / best achievable [95%] | size (kB) | commit |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for k, e in res["models"].items():
         t = e["test"]
         if "mse" not in t:
-            lines.append(f"| {k} | {e['epochs']} | {e['wall_s'] / 60:.1f} | {e['train_windows_per_epoch']} | "
+            lines.append(f"| {k} | {e['epochs']} | {timing(e)} | {e['train_windows_per_epoch']} | "
                          f"{e['best_val_loss']:.4f} | no test utterances | - | - | {e['checkpoint_bytes'] / 1024:.0f} | {e['commit']} |")
             continue
-        lines.append(f"| {k}{' (one sample)' if 'mean_of_samples' in t else ''} | {e['epochs']} | {e['wall_s'] / 60:.1f} | "
+        lines.append(f"| {k}{' (one sample)' if 'mean_of_samples' in t else ''} | {e['epochs']} | {timing(e)} | "
                      f"{e['train_windows_per_epoch']} | {e['best_val_loss']:.4f} | {mse_cells(t)} | "
                      f"{e['checkpoint_bytes'] / 1024:.0f} | {e['commit']} |")
         if "mean_of_samples" in t:
-            lines.append(f"| {k} (mean of {t['mean_of_samples']['n_samples']} samples) | | | | | "
+            lines.append(f"| {k} (mean of {t['mean_of_samples']['n_samples']} samples) | | | | | | "
                          f"{mse_cells(t['mean_of_samples'])} | | |")
+    lines += ["", TIMING]
     first = next(iter(res["models"].values()), None)
     if first:
         lines += ["", "Settings: " + ", ".join(f"{k} = {v}" for k, v in first["settings"].items()), "", WHY, ""]

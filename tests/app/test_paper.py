@@ -207,7 +207,7 @@ def test_committed_results_match_the_format_and_their_models_predict():
     res = paper.load_results()
     assert set(res["models"]) <= {f"{f}/{s}" for f, s in paper.MODELS + paper.OURS + paper.LIVE}
     for key, e in res["models"].items():
-        assert {"settings", "commit", "corpus_fingerprint", "code_fingerprint", "wall_s", "test"} <= set(e)
+        assert {"settings", "commit", "corpus_fingerprint", "code_fingerprint", "wall_s", "train_seconds", "test"} <= set(e)
         path = paper.RESULTS / e["checkpoint"]
         assert path.stat().st_size < 2 * 1024 * 1024, f"{path} is over 2 MB"
         model, ckpt = load_model(path)
@@ -225,3 +225,23 @@ def test_the_notebooks_summary_marks_models_of_older_code(toy_run):
     assert "earlier training code" not in paper_report.scale_summary(res, "blstm", fp)
     older = paper_report.scale_summary(res, "blstm", "0" * 16)
     assert "speaker_A*" in older and "earlier training code" in older
+
+
+def test_the_budget_counts_every_session_s_epochs_not_the_last_process():
+    from headpose_lib.app import paper_report
+    def entry(family, train_s, wall_s, epochs=10):
+        return {"family": family, "train_seconds": train_s, "wall_s": wall_s, "epochs": epochs}
+    res = {"models": {"blstm/speaker_A": entry("blstm", 20 * 60, 20 * 60),
+                      "cvae/listener_AB": entry("cvae", 60 * 60, 30 * 60),  # resumed: its last process ran 30 min
+                      "speech_prior/speaker_AB": entry("speech_prior", 39 * 60, 39 * 60)}}
+    paper_claims, ours = paper_report.budget_claims(res)
+    assert paper_claims[1] == "does not hold" and "cvae/listener_AB 60.0 min over it" in paper_claims[2]
+    assert "2 models" in paper_claims[2] and ours[1] == "holds" and "speech_prior/speaker_AB 39.0" in ours[2]
+    assert paper_report.timing(res["models"]["cvae/listener_AB"]) == "60.0 | 360"
+    res["models"]["cvae/listener_AB"]["train_seconds"] = 35 * 60
+    assert paper_report.budget_claims(res)[0][1] == "holds"
+
+
+def test_a_model_trained_again_keeps_its_place():
+    models = {"causal_L6/listener_A": 1, "other/model": 2, "cvae/listener_AB": 3, "blstm/speaker_A": 4}
+    assert list(paper.in_run_order(models)) == ["blstm/speaker_A", "cvae/listener_AB", "causal_L6/listener_A", "other/model"]
