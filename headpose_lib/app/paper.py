@@ -338,6 +338,18 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
     return res
 
 
+def rewrite_report(out: Path = RESULTS) -> dict:
+    """REPORT.md, its figures and the look-ahead curve written again from results.json; nothing trained or scored."""
+    res = load_results(out)
+    if "evaluation" not in res:
+        raise HeadposeError(out / "results.json", "no evaluation yet: run `make paper` to the end first")
+    res["models"] = in_run_order(res["models"])
+    res["live"] = paper_eval.lookahead_curve(res, LIVE)
+    save_results(res, out)
+    paper_report.write_report(res, out)
+    return res
+
+
 def add_paper_parser(subparsers) -> None:
     """Register `headpose paper`."""
     p = subparsers.add_parser("paper", help="the paper's experiment at its scale: corpus, 11 models (our 2 CVAEs, 10 causal ones), results/paper/")
@@ -347,6 +359,8 @@ def add_paper_parser(subparsers) -> None:
     p.add_argument("--commit", action="store_true", help="git commit results/paper after each model lands")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--no-live", action="store_true", help="not notebook 09's causal models")
+    p.add_argument("--report-only", action="store_true",
+                   help="write REPORT.md and its figures again from results.json, training and scoring nothing")
     p.set_defaults(func=_paper)
 
 
@@ -361,6 +375,12 @@ def _paper(args) -> None:
     """headpose paper"""
     hook = (lambda key, res: _commit_results(args.out, f"results/paper: {key} at the paper's scale "
                                                        f"({res['models'][key]['wall_s'] / 60:.0f} min)")) if args.commit else None
+    if args.report_only:
+        rewrite_report(args.out)
+        if args.commit:
+            _commit_results(args.out, "results/paper: REPORT.md written again from results.json")
+        print(f"{args.out / 'REPORT.md'} written from {args.out / 'results.json'}")
+        return
     res = run(args.corpus, args.out, only=args.only, progress=not args.quiet, on_model=hook, live=not args.no_live)
     if args.commit and "evaluation" in res:
         _commit_results(args.out, "results/paper: evaluation and REPORT.md")

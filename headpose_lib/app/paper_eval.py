@@ -265,7 +265,7 @@ def lookahead_curve(res: dict, live: list[tuple[str, str]]) -> dict:
             continue
         t = e["test"]
         row = {"mse": t["mse"], "mse_ci": t["mse_ci"], "over_mean_pose": t["over_mean_pose"],
-               "over_floor": t.get("over_floor"), "epochs": e["epochs"], "wall_s": e["wall_s"]}
+               "over_floor": t.get("over_floor"), "epochs": e["epochs"], "train_seconds": e["train_seconds"]}
         if b and "mse" in b["test"]:
             row["over_blstm"] = t["mse"] / b["test"]["mse"]
         out.setdefault(setup, {})[str(int(family[len("causal_L"):]))] = row

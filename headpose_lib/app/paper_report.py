@@ -297,7 +297,10 @@ the paper's 7e4-3e5), batches of 128 under bfloat16 autocast. `bench/bench_autoc
 CI size, three seeds, each run's best weights scored in float32) finds the precision harmless: bfloat16 moves
 the validation loss by +0.0002 against a seed sd of 0.014. The batch is not free under a cap: batch 128 in the
 same 8 epochs, a quarter of the updates, costs +0.017, about one seed sd. The paper-scale runs have no epoch cap
-and go on until the protocol ends; whether the batch costs anything there is not measured. The training time of
+and go on until the protocol ends, and there the batch costs nothing measurable: `bench/bench_speaker_width.py
+--hidden 64 --batch 32 --setups speaker_A` trains the speaker_A BLSTM with batches of 32 (19 epochs), and it
+ends at a best validation loss of 0.4306 and a test MSE of 1.16 times the floor, against 0.4283 and 1.16 with
+128 (the table). The training time of
 every model is in the table, and the claims say which exceed 40 minutes. The causal models of notebook 09
 (our addition) use the same window, hop, batch and protocol, with 64 units in their one direction: as many as
 the BLSTM's two directions together.
@@ -365,8 +368,10 @@ def mse_cells(t: dict) -> str:
 
 TIMING = ("Training is the sum of the epochs' times (each epoch's training and validation), over every session that "
           "ran the model: a resumed run's last process (`wall_s` in results.json) saw only its own epochs. Time per "
-          "epoch is that sum over the epochs; one model's epochs cost the same work, so a slow one was slowed by "
-          "what else the machine was running.")
+          "epoch is that sum over the epochs. One model's epochs cost the same work, yet the same epoch takes 1.5 "
+          "times longer in a slow hour on this machine than in a fast one, with nothing else running (a CVAE's "
+          "epochs took 39-44 s, then 48-71 s, within one run), so a model's time says how long it took, not "
+          "what it costs.")
 
 
 def training_minutes(e: dict) -> float:

@@ -131,6 +131,22 @@ def test_a_current_model_is_not_trained_again(toy_run, tmp_path):
     assert again == {"blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB"}
 
 
+def test_the_report_is_written_again_from_results_alone(toy_run, tmp_path, capsys):
+    _, out, _ = toy_run
+    copy = tmp_path / "results"
+    shutil.copytree(out, copy)
+    before = {p.name: p.stat().st_mtime_ns for p in (copy / "models").iterdir()}
+    (copy / "REPORT.md").write_text("stale")
+    main(["paper", "--out", str(copy), "--report-only"])
+    assert (copy / "REPORT.md").read_text() == (out / "REPORT.md").read_text()  # the run's report, from its numbers
+    assert paper.load_results(copy) == paper.load_results(out) and {p.name: p.stat().st_mtime_ns for p in (copy / "models").iterdir()} == before
+    assert "written from" in capsys.readouterr().out
+    empty = tmp_path / "empty"
+    paper.save_results({"format": paper.FORMAT, "version": paper.VERSION, "models": {}}, empty)
+    with pytest.raises(HeadposeError, match="no evaluation yet"):
+        paper.rewrite_report(empty)
+
+
 def test_a_speech_prior_is_fitted_to_the_committed_cvae(toy_run, tmp_path):
     """A fresh clone has no checkpoint cache: the speech prior reads the shipped CVAE, which is not trained again."""
     from headpose_lib.models import speech_prior
