@@ -395,7 +395,7 @@ def budget_claims(res: dict) -> list[tuple[str, str, str]]:
         over = {k: v for k, v in mins.items() if v > BUDGET_MIN}
         longest = max(mins, key=mins.get)
         out.append((f"{name} {BUDGET_MIN} minutes on this machine (issue 12's goal)", verdict_of(not over),
-                    (", ".join(f"{k} {v:.1f}" for k, v in sorted(over.items(), key=lambda kv: -kv[1])) + " min over it"
+                    ("over it: " + ", ".join(f"{k} {v:.1f} min" for k, v in sorted(over.items(), key=lambda kv: -kv[1]))
                      if over else f"the longest {longest} {mins[longest]:.1f} min") + f"; {len(mins)} models"))
     return out
 

@@ -251,8 +251,8 @@ def test_the_budget_counts_every_session_s_epochs_not_the_last_process():
                       "cvae/listener_AB": entry("cvae", 60 * 60, 30 * 60),  # resumed: its last process ran 30 min
                       "speech_prior/speaker_AB": entry("speech_prior", 39 * 60, 39 * 60)}}
     paper_claims, ours = paper_report.budget_claims(res)
-    assert paper_claims[1] == "does not hold" and "cvae/listener_AB 60.0 min over it" in paper_claims[2]
-    assert "2 models" in paper_claims[2] and ours[1] == "holds" and "speech_prior/speaker_AB 39.0" in ours[2]
+    assert paper_claims[1] == "does not hold" and "over it: cvae/listener_AB 60.0 min;" in paper_claims[2]
+    assert "2 models" in paper_claims[2] and ours[1] == "holds" and "the longest speech_prior/speaker_AB 39.0 min" in ours[2]
     assert paper_report.timing(res["models"]["cvae/listener_AB"]) == "60.0 | 360"
     res["models"]["cvae/listener_AB"]["train_seconds"] = 35 * 60
     assert paper_report.budget_claims(res)[0][1] == "holds"
