@@ -374,7 +374,7 @@ def _commit_results(out: Path, message: str) -> None:
 def _paper(args) -> None:
     """headpose paper"""
     hook = (lambda key, res: _commit_results(args.out, f"results/paper: {key} at the paper's scale "
-                                                       f"({res['models'][key]['wall_s'] / 60:.0f} min)")) if args.commit else None
+                                                       f"({res['models'][key]['train_seconds'] / 60:.0f} min)")) if args.commit else None
     if args.report_only:
         rewrite_report(args.out)
         if args.commit:

@@ -297,11 +297,11 @@ the paper's 7e4-3e5), batches of 128 under bfloat16 autocast. `bench/bench_autoc
 CI size, three seeds, each run's best weights scored in float32) finds the precision harmless: bfloat16 moves
 the validation loss by +0.0002 against a seed sd of 0.014. The batch is not free under a cap: batch 128 in the
 same 8 epochs, a quarter of the updates, costs +0.017, about one seed sd. The paper-scale runs have no epoch cap
-and go on until the protocol ends, and there the batch costs nothing measurable: `bench/bench_speaker_width.py
---hidden 64 --batch 32 --setups speaker_A` trains the speaker_A BLSTM with batches of 32 (19 epochs), and it
-ends at a best validation loss of 0.4306 and a test MSE of 1.16 times the floor, against 0.4283 and 1.16 with
-128 (the table). The training time of
-every model is in the table, and the claims say which exceed 40 minutes. The causal models of notebook 09
+and go on until the protocol ends, and there smaller batches did no better on the one model measured:
+`bench/bench_speaker_width.py --hidden 64 --batch 32 --setups speaker_A` trains the speaker_A BLSTM with
+batches of 32 (19 epochs), and it ends at a best validation loss of 0.4306 and a test MSE of 1.16 times the
+floor, against 0.4283 and 1.16 with 128 (the table). The training time of every model is in the table, and
+the claims say which exceed 40 minutes. The causal models of notebook 09
 (our addition) use the same window, hop, batch and protocol, with 64 units in their one direction: as many as
 the BLSTM's two directions together.
 
