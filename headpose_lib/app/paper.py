@@ -331,11 +331,17 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
                                                                                model_path(out, family, setup), cfg)
         res["evaluation"] = paper_eval.evaluate_all(root, prepared, store, split,
                                                     {m: model_path(out, *m) for m in present if m not in LIVE}, cfg)
-        res["live"] = paper_eval.lookahead_curve(res, LIVE)
         res["evaluated_at_commit"] = commit()
-        save_results(res, out)
-        paper_report.write_report(res, out)
+        write_derived(res, out)
     return res
+
+
+def write_derived(res: dict, out: Path) -> None:
+    """What follows from the scored models alone: their order, the look-ahead curve, results.json and REPORT.md."""
+    res["models"] = in_run_order(res["models"])
+    res["live"] = paper_eval.lookahead_curve(res, LIVE)
+    save_results(res, out)
+    paper_report.write_report(res, out)
 
 
 def rewrite_report(out: Path = RESULTS) -> dict:
@@ -343,10 +349,7 @@ def rewrite_report(out: Path = RESULTS) -> dict:
     res = load_results(out)
     if "evaluation" not in res:
         raise HeadposeError(out / "results.json", "no evaluation yet: run `make paper` to the end first")
-    res["models"] = in_run_order(res["models"])
-    res["live"] = paper_eval.lookahead_curve(res, LIVE)
-    save_results(res, out)
-    paper_report.write_report(res, out)
+    write_derived(res, out)
     return res
 
 

@@ -369,9 +369,9 @@ def mse_cells(t: dict) -> str:
 TIMING = ("Training is the sum of the epochs' times (each epoch's training and validation), over every session that "
           "ran the model: a resumed run's last process (`wall_s` in results.json) saw only its own epochs. Time per "
           "epoch is that sum over the epochs. One model's epochs cost the same work, yet the same epoch takes 1.5 "
-          "times longer in a slow hour on this machine than in a fast one, with nothing else running (a CVAE's "
-          "epochs took 39-44 s, then 48-71 s, within one run), so a model's time says how long it took, not "
-          "what it costs.")
+          "times longer in a slow hour on this machine than in a fast one, with nothing else running (cvae/listener_AB, "
+          "trained again from scratch by `headpose paper --only cvae/listener_AB`: epochs 1-9 took 39-44 s, epochs "
+          "10-29 48-71 s), so a model's time says how long it took, not what it costs.")
 
 
 def training_minutes(e: dict) -> float:

@@ -139,7 +139,8 @@ def test_the_report_is_written_again_from_results_alone(toy_run, tmp_path, capsy
     (copy / "REPORT.md").write_text("stale")
     main(["paper", "--out", str(copy), "--report-only"])
     assert (copy / "REPORT.md").read_text() == (out / "REPORT.md").read_text()  # the run's report, from its numbers
-    assert paper.load_results(copy) == paper.load_results(out) and {p.name: p.stat().st_mtime_ns for p in (copy / "models").iterdir()} == before
+    assert paper.load_results(copy) == paper.load_results(out)
+    assert {p.name: p.stat().st_mtime_ns for p in (copy / "models").iterdir()} == before  # no model touched
     assert "written from" in capsys.readouterr().out
     empty = tmp_path / "empty"
     paper.save_results({"format": paper.FORMAT, "version": paper.VERSION, "models": {}}, empty)
