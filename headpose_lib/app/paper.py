@@ -86,7 +86,6 @@ class PaperConfig:
     n_encoder_hidden: int = 32    # CVAE encoder units
     beta: float = 1.0             # KL weight
     batch_size: int = 128         # windows per batch
-    cvae_batch_size: int = 256    # the CVAEs' windows per batch (Table 4; REPORT.md says why)
     autocast: str | None = "bf16"  # bfloat16 forward on the CPU's matrix units (bench/bench_training.py)
     patience: int = 5             # section 5
     max_epochs: int | None = None  # None: the protocol runs to its end (section 5); a cap only for tests
@@ -103,18 +102,12 @@ class PaperConfig:
         """A model's LSTM units per direction: the speaker BLSTMs' own width, n_hidden for every other model."""
         return self.speaker_blstm_hidden if is_speaker_blstm(family, setup) else self.n_hidden
 
-    def batch_of(self, family: str) -> int:
-        """A model's windows per batch: the CVAEs' own batch, batch_size for every other model."""
-        return self.cvae_batch_size if family == "cvae" else self.batch_size
-
     def training_settings(self, family: str | None = None, setup: str | None = None) -> dict:
         """The fields that define a trained model (not the evaluation's sample counts; the speaker BLSTMs' width
-        only for them and the CVAEs' batch only for them, so that changing either trains only those again)."""
+        only for them, so that changing it trains only them again)."""
         out = {k: v for k, v in asdict(self).items() if k not in ("n_samples", "n_alternatives", "n_boot")}
         if family is not None and not is_speaker_blstm(family, setup):
             out.pop("speaker_blstm_hidden")
-        if family is not None and family != "cvae":
-            out.pop("cvae_batch_size")
         return out
 
 
@@ -192,7 +185,7 @@ def train_model(corpus, family: str, setup: str, cfg: PaperConfig, progress: boo
     w = WindowConfig(n_steps=cfg.n_steps, span_k=cfg.span_k, hop=cfg.train_hop)
     m = CVAEConfig(n_latent=cfg.n_latent, n_hidden=cfg.n_hidden, n_layers=cfg.n_layers,
                    n_encoder_hidden=cfg.n_encoder_hidden, span_k=cfg.span_k)
-    return cache.ensure_cvae(corpus, setup, w, m, tcfg, cfg.batch_of(family), cfg.beta, progress)
+    return cache.ensure_cvae(corpus, setup, w, m, tcfg, cfg.batch_size, cfg.beta, progress)
 
 
 def ship(ckpt_path: Path, target: Path) -> Path:

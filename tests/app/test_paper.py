@@ -15,7 +15,7 @@ from headpose_lib.training.cache import load_model
 from headpose_lib.training.checkpoint import load_checkpoint
 
 TOY = paper.PaperConfig(n_steps=32, span_k=3, train_hop=16, n_hidden=8, speaker_blstm_hidden=10, n_motion_hidden=4, n_prior=8,
-                        n_encoder_hidden=8, batch_size=64, cvae_batch_size=64, autocast=None, max_epochs=1, n_samples=2,
+                        n_encoder_hidden=8, batch_size=64, autocast=None, max_epochs=1, n_samples=2,
                         n_alternatives=3, n_boot=20)
 
 
@@ -37,7 +37,6 @@ def test_every_model_is_trained_scored_and_shipped(toy_run):
     for key, e in res["models"].items():
         assert e["settings"] == TOY.training_settings(e["family"], e["setup"]) and e["wall_s"] > 0 and e["epochs"] == 1
         assert ("speaker_blstm_hidden" in e["settings"]) == (key in ("blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB"))
-        assert ("cvae_batch_size" in e["settings"]) == (e["family"] == "cvae")
         assert e["corpus_fingerprint"] == res["corpus"]["fingerprint"] and len(e["code_fingerprint"]) == 16
         # our families' fingerprints add their own modules
         code = paper.LIVE_CODE if e["family"].startswith("causal_L") else {
@@ -130,10 +129,6 @@ def test_a_current_model_is_not_trained_again(toy_run, tmp_path):
     again = {k for k, e in res["models"].items() if not paper.is_current(
              e, wider, res["corpus"]["fingerprint"], e["code_fingerprint"], copy / e["checkpoint"])}
     assert again == {"blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB"}
-    bigger = paper.PaperConfig(**{**TOY.__dict__, "cvae_batch_size": 32})  # trains the paper's CVAEs again, only
-    again = {k for k, e in res["models"].items() if not paper.is_current(
-             e, bigger, res["corpus"]["fingerprint"], e["code_fingerprint"], copy / e["checkpoint"])}
-    assert again == {"cvae/speaker_AB", "cvae/listener_AB"}
 
 
 def test_the_report_is_written_again_from_results_alone(toy_run, tmp_path, capsys):
