@@ -1,0 +1,94 @@
+"""Training windows per second of the paper's CVAE (Table 4) at several batches, side by side in one run.
+
+`make paper` trains the CVAEs with their own batch (`PaperConfig.cvae_batch_size`). Each loop is `train()`
+itself, one epoch from the same fresh weights, on the first `--windows` training windows of a combined setup
+of the corpus, at the paper's window (n = 129, k = 9), the paper run's CVAE (32 units) and its hop, under
+bfloat16 autocast. The batches alternate (128, 256, 512, 128, ...) so that a busy machine slows them alike;
+the median of the repeats is reported, with each batch's ratio to the first. An epoch's time includes the
+validation pass (256 windows) and the checkpoint, as in a real run.
+
+    .venv/bin/python bench/bench_cvae_batch.py --corpus data/paper                    # listener_AB
+    .venv/bin/python bench/bench_cvae_batch.py --corpus data/paper --setup speaker_AB
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from headpose_lib.app.paper import PaperConfig
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
+from headpose_lib.features.store import ensure_features
+from headpose_lib.models.cvae import CVAE, CVAEConfig, make_loss
+from headpose_lib.models.registry import SETUPS, setup_utterances
+from headpose_lib.models.windows import WindowConfig, WindowSet, load_sequences
+from headpose_lib.synthetic.generator import ensure_corpus
+from headpose_lib.training.protocol import TrainConfig, train
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """Command-line options; the defaults are the paper run's CVAE."""
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--corpus", default=None, help="corpus folder (default: $HEADPOSE_CORPUS or data/synthetic)")
+    p.add_argument("--setup", default="listener_AB", choices=("speaker_AB", "listener_AB"), help="Table 4's setup")
+    p.add_argument("--batches", type=int, nargs="+", default=[128, 256, 512], help="batches to compare")
+    p.add_argument("--windows", type=int, default=16384, help="training windows per epoch")
+    p.add_argument("--repeats", type=int, default=3, help="epochs of each batch; the median is reported")
+    p.add_argument("--threads", type=int, default=2, help="torch.set_num_threads")
+    return p.parse_args(argv)
+
+
+def windows(corpus, setup: str, cfg: WindowConfig, n: int) -> tuple[WindowSet, WindowSet]:
+    """The first n training windows and 256 validation windows of a setup."""
+    ensure_corpus(corpus)
+    prepared, store, split = ensure_prepared(corpus), ensure_features(corpus), ensure_splits(corpus)
+    role = SETUPS[setup][0]
+    sets = []
+    for name, count in (("train", n), ("val", 256)):
+        ws = WindowSet.build(load_sequences(store, prepared, setup_utterances(split.of(name, role), setup), role), cfg)
+        sets.append(WindowSet(ws.x[:count], ws.y[:count], ws.mask[:count], ws.utt_index[:count],
+                              ws.starts[:count], cfg))
+    return sets[0], sets[1]
+
+
+def epoch_seconds(tr: WindowSet, va: WindowSet, mcfg: CVAEConfig, batch: int, beta: float) -> float:
+    """Seconds of one epoch of train() (training, validation and checkpoint) from fresh weights."""
+    cfg = TrainConfig(max_epochs=1, seed=0, autocast="bf16")
+    torch.manual_seed(0)
+    model = CVAE(mcfg)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        train(model, make_loss(beta), lambda e: tr.batches(batch, True, torch.Generator().manual_seed(e)),
+              lambda: va.batches(256, False), Path(tmp), cfg, model.model_config(), progress=False)
+        return time.perf_counter() - t0
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    torch.set_num_threads(args.threads)
+    pc = PaperConfig()
+    wcfg = WindowConfig(n_steps=pc.n_steps, span_k=pc.span_k, hop=pc.train_hop)
+    mcfg = CVAEConfig(n_latent=pc.n_latent, n_hidden=pc.n_hidden, n_layers=pc.n_layers,
+                      n_encoder_hidden=pc.n_encoder_hidden, span_k=pc.span_k)
+    tr, va = windows(args.corpus, args.setup, wcfg, args.windows)
+    print(f"{args.setup}: {len(tr)} training windows of n {pc.n_steps} per epoch; CVAE {pc.n_hidden} units, "
+          f"bfloat16, {args.threads} threads", flush=True)
+    epoch_seconds(tr, va, mcfg, args.batches[0], pc.beta)  # warm up the kernels once, untimed
+    times = {b: [] for b in args.batches}
+    for _ in range(args.repeats):
+        for b in args.batches:
+            times[b].append(epoch_seconds(tr, va, mcfg, b, pc.beta))
+    med = {b: statistics.median(v) for b, v in times.items()}
+    first = args.batches[0]
+    for b in args.batches:
+        print(f"batch {b:>4}: epoch median {med[b]:6.2f} s (runs {', '.join(f'{t:.2f}' for t in times[b])})  "
+              f"{len(tr) / med[b]:6.0f} windows/s  {med[first] / med[b]:.2f}x batch {first}'s")
+
+
+if __name__ == "__main__":
+    main()
