@@ -40,6 +40,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--windows", type=int, default=16384, help="training windows per epoch")
     p.add_argument("--repeats", type=int, default=3, help="epochs of each batch; the median is reported")
     p.add_argument("--threads", type=int, default=2, help="torch.set_num_threads")
+    p.add_argument("--profile", type=int, default=0, help="batches to profile after the timing (0: none)")
     return p.parse_args(argv)
 
 
@@ -68,6 +69,33 @@ def epoch_seconds(tr: WindowSet, va: WindowSet, mcfg: CVAEConfig, batch: int, be
         return time.perf_counter() - t0
 
 
+def profile(tr: WindowSet, mcfg: CVAEConfig, batch: int, n_batches: int, beta: float) -> None:
+    """Print the operators that take a training step's time, over n_batches batches after 5 untimed ones."""
+    from torch.profiler import ProfilerActivity
+    torch.manual_seed(0)
+    model, loss = CVAE(mcfg), make_loss(beta)
+    opt = torch.optim.RMSprop(model.parameters(), lr=1e-3, alpha=0.9)
+    batches = list(tr.batches(batch, True, torch.Generator().manual_seed(0)))[:5 + n_batches]
+
+    def step(b):
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            out = loss(model, b)["loss"]
+        opt.zero_grad(set_to_none=True)
+        out.backward()
+        opt.step()
+
+    for b in batches[:5]:
+        step(b)
+    with torch.profiler.profile(activities=[ProfilerActivity.CPU]) as prof:
+        for b in batches[5:]:
+            step(b)
+    events = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)
+    total = sum(e.self_cpu_time_total for e in events)
+    print(f"profile of {n_batches} training steps at batch {batch}: {total / 1e3 / n_batches:.1f} ms a step")
+    for e in events[:8]:
+        print(f"  {e.key:<40} {100 * e.self_cpu_time_total / total:5.1f}% of the time")
+
+
 def main(argv=None) -> None:
     args = parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -88,6 +116,8 @@ def main(argv=None) -> None:
     for b in args.batches:
         print(f"batch {b:>4}: epoch median {med[b]:6.2f} s (runs {', '.join(f'{t:.2f}' for t in times[b])})  "
               f"{len(tr) / med[b]:6.0f} windows/s  {med[first] / med[b]:.2f}x batch {first}'s")
+    if args.profile:
+        profile(tr, mcfg, first, args.profile, pc.beta)
 
 
 if __name__ == "__main__":

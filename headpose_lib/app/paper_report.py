@@ -301,7 +301,15 @@ and go on until the protocol ends, and there smaller batches did no better on th
 `bench/bench_speaker_width.py --hidden 64 --batch 32 --setups speaker_A` trains the speaker_A BLSTM with
 batches of 32 (19 epochs), and it ends at a best validation loss of 0.4306 and a test MSE of 1.16 times the
 floor, against 0.4283 and 1.16 with 128 (the table). The training time of every model is in the table, and
-the claims say which exceed 40 minutes. The causal models of notebook 09
+the claims say which exceed 40 minutes. Nor does a larger batch bring the paper's CVAEs within it:
+`bench/bench_cvae_batch.py --corpus data/paper --profile 20` finds batch 256 1.18 and 1.21 times as many
+training windows a second as 128 in two runs (512: 0.80 and 1.07), and three quarters of a training step in the
+LSTM kernels themselves (the oneDNN RNN layers: 51% backward, 25% forward), but the batch of 256 halves the
+updates of an epoch. Trained so at this scale (`headpose paper --only
+cvae/listener_AB` at commit 8ee4bb0, since reverted), the listener CVAE left its first lr phase after 31 epochs
+at a best validation loss of 92.1 (78.5 after 39 with 128), and after 66 epochs and 35.7 minutes it was still in
+the second, at 81.8 against 74.3 at the end of the 128 run: it would have fitted worse and still exceeded 40
+minutes, so it was stopped there. The causal models of notebook 09
 (our addition) use the same window, hop, batch and protocol, with 64 units in their one direction: as many as
 the BLSTM's two directions together.
 
@@ -370,8 +378,9 @@ TIMING = ("Training is the sum of the epochs' times (each epoch's training and v
           "ran the model: a resumed run's last process (`wall_s` in results.json) saw only its own epochs. Time per "
           "epoch is that sum over the epochs. One model's epochs cost the same work, yet the same epoch takes 1.5 "
           "times longer in a slow hour on this machine than in a fast one, with nothing else running (cvae/listener_AB, "
-          "trained again from scratch by `headpose paper --only cvae/listener_AB`: epochs 1-9 took 39-44 s, epochs "
-          "10-29 48-71 s), so a model's time says how long it took, not what it costs.")
+          "trained again from scratch by `headpose paper --only cvae/listener_AB` over two sessions, to the same "
+          "weights bit for bit: epochs 1-9 took 39-44 s, epochs 10-29 48-71 s, and epochs 30-57, a day later, 35-44 s), "
+          "so a model's time says how long it took, not what it costs.")
 
 
 def training_minutes(e: dict) -> float:
