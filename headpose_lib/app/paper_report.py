@@ -309,7 +309,16 @@ updates of an epoch. Trained so at this scale (`headpose paper --only
 cvae/listener_AB` at commit 8ee4bb0, since reverted), the listener CVAE left its first lr phase after 31 epochs
 at a best validation loss of 92.1 (78.5 after 39 with 128), and after 66 epochs and 35.7 minutes it was still in
 the second, at 81.8 against 74.3 at the end of the 128 run: it would have fitted worse and still exceeded 40
-minutes, so it was stopped there. The causal models of notebook 09
+minutes, so it was stopped there. A shallower decoder fits the budget but not the speaker's result. The paper
+says only that the CVAE's encoder and decoder are BLSTMs (section 4.3), and a decoder layer is about a third of
+a training step. `bench/bench_cvae_depth.py --layers 1` trains the paper's CVAEs with a 1-layer decoder, as deep
+as their encoder, and everything else as here: cvae/listener_AB then takes 57 epochs in 26.0 minutes and
+cvae/speaker_AB 60 in 27.2 (45.0 and 35.7 with two layers, the table). The listener's test figures stay: one
+sample at 2.21 times the floor against 2.20, the mean of 16 samples at 1.32 against 1.35, spread 0.92 of the true
+against 0.94. The speaker's do not: its best validation loss is a little lower (67.20 against 67.92), but sampled
+from the prior, as Table 4 is, one sample lands at 3.36 times the floor against 2.28, the mean of 16 at 1.96
+against 1.41, with a spread of 1.22 of the true against 0.95. So the table keeps the 2-layer CVAEs, and
+cvae/listener_AB over the budget. The causal models of notebook 09
 (our addition) use the same window, hop, batch and protocol, with 64 units in their one direction: as many as
 the BLSTM's two directions together.
 
