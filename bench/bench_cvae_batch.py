@@ -15,20 +15,15 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import tempfile
-import time
-from pathlib import Path
 
 import torch
 
+# the same epoch and windows as the BLSTM's bench beside this one
+from bench_training import epoch_seconds, windows
+
 from headpose_lib.app.paper import PaperConfig
-from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
-from headpose_lib.features.store import ensure_features
 from headpose_lib.models.cvae import CVAE, CVAEConfig, make_loss
-from headpose_lib.models.registry import SETUPS, setup_utterances
-from headpose_lib.models.windows import WindowConfig, WindowSet, load_sequences
-from headpose_lib.synthetic.generator import ensure_corpus
-from headpose_lib.training.protocol import TrainConfig, train
+from headpose_lib.models.windows import WindowConfig, WindowSet
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -42,31 +37,6 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--threads", type=int, default=2, help="torch.set_num_threads")
     p.add_argument("--profile", type=int, default=0, help="batches to profile after the timing (0: none)")
     return p.parse_args(argv)
-
-
-def windows(corpus, setup: str, cfg: WindowConfig, n: int) -> tuple[WindowSet, WindowSet]:
-    """The first n training windows and 256 validation windows of a setup."""
-    ensure_corpus(corpus)
-    prepared, store, split = ensure_prepared(corpus), ensure_features(corpus), ensure_splits(corpus)
-    role = SETUPS[setup][0]
-    sets = []
-    for name, count in (("train", n), ("val", 256)):
-        ws = WindowSet.build(load_sequences(store, prepared, setup_utterances(split.of(name, role), setup), role), cfg)
-        sets.append(WindowSet(ws.x[:count], ws.y[:count], ws.mask[:count], ws.utt_index[:count],
-                              ws.starts[:count], cfg))
-    return sets[0], sets[1]
-
-
-def epoch_seconds(tr: WindowSet, va: WindowSet, mcfg: CVAEConfig, batch: int, beta: float) -> float:
-    """Seconds of one epoch of train() (training, validation and checkpoint) from fresh weights."""
-    cfg = TrainConfig(max_epochs=1, seed=0, autocast="bf16")
-    torch.manual_seed(0)
-    model = CVAE(mcfg)
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        train(model, make_loss(beta), lambda e: tr.batches(batch, True, torch.Generator().manual_seed(e)),
-              lambda: va.batches(256, False), Path(tmp), cfg, model.model_config(), progress=False)
-        return time.perf_counter() - t0
 
 
 def profile(tr: WindowSet, mcfg: CVAEConfig, batch: int, n_batches: int, beta: float) -> None:
@@ -103,14 +73,15 @@ def main(argv=None) -> None:
     wcfg = WindowConfig(n_steps=pc.n_steps, span_k=pc.span_k, hop=pc.train_hop)
     mcfg = CVAEConfig(n_latent=pc.n_latent, n_hidden=pc.n_hidden, n_layers=pc.n_layers,
                       n_encoder_hidden=pc.n_encoder_hidden, span_k=pc.span_k)
-    tr, va = windows(args.corpus, args.setup, wcfg, args.windows)
+    tr, va = windows(args.corpus, wcfg, args.windows, args.setup)
     print(f"{args.setup}: {len(tr)} training windows of n {pc.n_steps} per epoch; CVAE {pc.n_hidden} units, "
           f"bfloat16, {args.threads} threads", flush=True)
-    epoch_seconds(tr, va, mcfg, args.batches[0], pc.beta)  # warm up the kernels once, untimed
+    model, loss = lambda: CVAE(mcfg), make_loss(pc.beta)  # a fresh CVAE for each epoch timed
+    epoch_seconds(tr, va, model, loss, args.batches[0], "bf16")  # warm up the kernels once, untimed
     times = {b: [] for b in args.batches}
     for _ in range(args.repeats):
         for b in args.batches:
-            times[b].append(epoch_seconds(tr, va, mcfg, b, pc.beta))
+            times[b].append(epoch_seconds(tr, va, model, loss, b, "bf16"))
     med = {b: statistics.median(v) for b, v in times.items()}
     first = args.batches[0]
     for b in args.batches:

@@ -25,7 +25,7 @@ import torch
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models.blstm import BLSTM, BLSTMConfig
-from headpose_lib.models.registry import setup_utterances
+from headpose_lib.models.registry import SETUPS, setup_utterances
 from headpose_lib.models.windows import (
     WindowConfig,
     WindowSet,
@@ -51,27 +51,27 @@ def parse_args(argv=None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def windows(corpus, cfg: WindowConfig, n: int) -> tuple[WindowSet, WindowSet]:
-    """The first n training windows and 256 validation windows of the speaker_AB setup."""
+def windows(corpus, cfg: WindowConfig, n: int, setup: str = "speaker_AB") -> tuple[WindowSet, WindowSet]:
+    """The first n training windows and 256 validation windows of a setup (the role's kept tracks)."""
     ensure_corpus(corpus)
     prepared, store, split = ensure_prepared(corpus), ensure_features(corpus), ensure_splits(corpus)
+    role = SETUPS[setup][0]
     sets = []
     for name, count in (("train", n), ("val", 256)):
-        ws = WindowSet.build(load_sequences(store, prepared, setup_utterances(split.of(name), "speaker_AB"),
-                                            "speaker"), cfg)
+        ws = WindowSet.build(load_sequences(store, prepared, setup_utterances(split.of(name, role), setup), role), cfg)
         sets.append(WindowSet(ws.x[:count], ws.y[:count], ws.mask[:count], ws.utt_index[:count],
                               ws.starts[:count], cfg))
     return sets[0], sets[1]
 
 
-def epoch_seconds(tr: WindowSet, va: WindowSet, mcfg: BLSTMConfig, batch: int, autocast: str | None) -> float:
-    """Seconds of one epoch of train() (training, validation and checkpoint) from fresh weights."""
+def epoch_seconds(tr: WindowSet, va: WindowSet, make_model, loss_fn, batch: int, autocast: str | None) -> float:
+    """Seconds of one epoch of train() (training, validation and checkpoint) of make_model()'s fresh weights."""
     cfg = TrainConfig(max_epochs=1, seed=0, autocast=autocast)
     torch.manual_seed(0)
-    model = BLSTM(mcfg)
+    model = make_model()
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        train(model, span_loss, lambda e: tr.batches(batch, True, torch.Generator().manual_seed(e)),
+        train(model, loss_fn, lambda e: tr.batches(batch, True, torch.Generator().manual_seed(e)),
               lambda: va.batches(256, False), Path(tmp), cfg, model.model_config(), progress=False)
         return time.perf_counter() - t0
 
@@ -86,11 +86,11 @@ def main(argv=None) -> None:
     loops = {"today": (args.today_batch, None), "fast": (args.fast_batch, "bf16")}
     print(f"training windows {len(tr)} x n {args.n_steps} = {frames} frames per epoch; hidden {args.hidden}, "
           f"k {args.span_k}, {args.threads} threads", flush=True)
-    epoch_seconds(tr, va, mcfg, args.fast_batch, "bf16")  # warm up both kernels once, untimed
+    epoch_seconds(tr, va, lambda: BLSTM(mcfg), span_loss, args.fast_batch, "bf16")  # warm up both kernels once, untimed
     times = {k: [] for k in loops}
     for _ in range(args.repeats):
         for name, (batch, ac) in loops.items():
-            times[name].append(epoch_seconds(tr, va, mcfg, batch, ac))
+            times[name].append(epoch_seconds(tr, va, lambda: BLSTM(mcfg), span_loss, batch, ac))
     med = {k: statistics.median(v) for k, v in times.items()}
     for name, (batch, ac) in loops.items():
         print(f"{name:<6} batch {batch:>4} {ac or 'float32':<8} epoch median {med[name]:7.2f} s "
