@@ -1,15 +1,15 @@
 """The paper's CVAE (Table 4) with another decoder depth, at the paper's scale: its training time and its figures.
 
-`make paper` trains the paper's CVAEs with a 2-layer decoder BLSTM, and cvae/listener_AB takes longer than
-issue 12's 40 minutes (REPORT.md). The paper says only that the CVAE's encoder and decoder are BLSTMs (section
-4.3), not how deep. Three quarters of a CVAE training step is its LSTM layers (`bench_cvae_batch.py --profile`),
-so one decoder layer fewer should cut the step by about a third. This bench trains the CVAE of each setup given
-with `--layers` decoder layers and everything else as `make paper` sets it (`paper.train_model`: window, hop,
-batch, bfloat16, the full protocol), scores it as results/paper/ scores its models (`paper_eval.score_model`),
-and prints one line per model beside the committed model's figures: epochs, minutes of epochs, best validation
-loss, one sample's and the mean of 16 samples' test MSE over the floor, the cells of its Table within 25% of the
-true alternatives' (issue 14), and the spread across samples over the true spread. The models land in the paper
-corpus's checkpoint cache, so a rerun only scores them, and a `make paper` with the same depth would find them.
+The paper says only that the CVAE's encoder and decoder are BLSTMs (section 4.3), not how deep. Three quarters
+of a CVAE training step is its LSTM layers (`bench_cvae_batch.py --profile`), so one decoder layer fewer should
+cut the step by about a third. This bench trains the CVAE of each setup given with `--layers` decoder layers and
+everything else as `make paper` sets it (`paper.train_model`: window, hop, batch, bfloat16, the full protocol),
+scores it as results/paper/ scores its models (`paper_eval.score_model`), and prints one line per model beside
+the committed model's figures: epochs, minutes of epochs, best validation loss, one sample's and the mean of 16
+samples' test MSE over the floor, the cells of its Table within 25% of the true alternatives' (issue 14), and the
+spread across samples over the true spread. Its measurements chose `make paper`'s depths, 2 decoder layers for
+the speaker CVAE and 1 for the listener's (REPORT.md). The models land in the paper corpus's checkpoint cache,
+so a rerun only scores them, and a `make paper` with the same depth finds them.
 
     OMP_NUM_THREADS=2 .venv/bin/python bench/bench_cvae_depth.py --layers 1 --setups listener_AB   # about 25 min
 """
@@ -49,7 +49,8 @@ def main(argv=None) -> None:
     args = p.parse_args(argv)
     root = paper.ensure_paper_corpus(args.corpus)
     prepared, store, split = ensure_prepared(root), ensure_features(root), ensure_splits(root)
-    cfg = replace(paper.PaperConfig(), n_layers=args.layers)  # of the models here, train_model's CVAE alone reads it
+    cfg = replace(paper.PaperConfig(), n_layers=args.layers,  # of the models here, the CVAEs alone read them
+                  listener_cvae_layers=args.layers)
     res = paper.load_results()
     true = res["evaluation"]["tables"]["test_true_alternative"]
     for setup in args.setups:
@@ -58,10 +59,11 @@ def main(argv=None) -> None:
         wall = time.perf_counter() - t0
         s = paper_eval.score_model(root, prepared, store, split, "cvae", setup, ckpt["path"], cfg)
         h, old = ckpt["history"], res["models"][f"cvae/{setup}"]
+        old_layers = old["settings"].get("listener_cvae_layers", old["settings"]["n_layers"])
         print(f"cvae/{setup} with {args.layers} decoder layers: {len(h)} epochs, "
               f"{sum(r['seconds'] for r in h) / 60:.1f} min of epochs ({wall / 60:.1f} min in this process), best val "
-              f"{min(r['val_loss'] for r in h):.4f}; {figures(s, true)}. Committed ({old['settings']['n_layers']} "
-              f"decoder layers): {old['epochs']} epochs, {old['train_seconds'] / 60:.1f} min, best val "
+              f"{min(r['val_loss'] for r in h):.4f}; {figures(s, true)}. Committed ({old_layers} decoder "
+              f"layers): {old['epochs']} epochs, {old['train_seconds'] / 60:.1f} min, best val "
               f"{old['best_val_loss']:.4f}; {figures(old['test'], true)}", flush=True)
 
 

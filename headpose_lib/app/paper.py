@@ -80,6 +80,7 @@ class PaperConfig:
     n_hidden: int = 32            # LSTM units per direction and layer (not stated in the paper; REPORT.md says why)
     speaker_blstm_hidden: int = 64  # the speaker BLSTMs' units per direction and layer (REPORT.md says why)
     n_layers: int = 2             # stacked BLSTM layers (Figure 2 shows a deep BLSTM)
+    listener_cvae_layers: int = 1  # the listener CVAE's decoder layers (REPORT.md says why)
     n_motion_hidden: int = 16     # prior-motion BLSTM units (Figure 3)
     n_prior: int = 45             # frames of prior motion (section 7.2)
     n_latent: int = 3             # z dimensions (section 7.3)
@@ -102,18 +103,29 @@ class PaperConfig:
         """A model's LSTM units per direction: the speaker BLSTMs' own width, n_hidden for every other model."""
         return self.speaker_blstm_hidden if is_speaker_blstm(family, setup) else self.n_hidden
 
+    def layers_of(self, family: str, setup: str) -> int:
+        """A CVAE's decoder layers: the listener CVAE's own depth, n_layers for the speaker's."""
+        return self.listener_cvae_layers if is_listener_cvae(family, setup) else self.n_layers
+
     def training_settings(self, family: str | None = None, setup: str | None = None) -> dict:
         """The fields that define a trained model (not the evaluation's sample counts; the speaker BLSTMs' width
-        only for them, so that changing it trains only them again)."""
+        and the listener CVAE's depth only for them, so that changing one trains only them again)."""
         out = {k: v for k, v in asdict(self).items() if k not in ("n_samples", "n_alternatives", "n_boot")}
         if family is not None and not is_speaker_blstm(family, setup):
             out.pop("speaker_blstm_hidden")
+        if family is not None and not is_listener_cvae(family, setup):
+            out.pop("listener_cvae_layers")
         return out
 
 
 def is_speaker_blstm(family: str, setup: str | None) -> bool:
     """Whether a model is one of the speaker BLSTMs of Table 2 (single actor or combined)."""
     return family == "blstm" and setup in SETUPS and SETUPS[setup][0] == "speaker"
+
+
+def is_listener_cvae(family: str, setup: str | None) -> bool:
+    """Whether a model is the paper's listener CVAE of Table 4."""
+    return family == "cvae" and setup in SETUPS and SETUPS[setup][0] == "listener"
 
 
 def code_fingerprint(files: tuple[str, ...] = CODE) -> str:
@@ -183,7 +195,7 @@ def train_model(corpus, family: str, setup: str, cfg: PaperConfig, progress: boo
                               n_prior=cfg.n_prior)
         return cache.ensure_prior_motion(corpus, setup, w, m, tcfg, cfg.batch_size, progress)
     w = WindowConfig(n_steps=cfg.n_steps, span_k=cfg.span_k, hop=cfg.train_hop)
-    m = CVAEConfig(n_latent=cfg.n_latent, n_hidden=cfg.n_hidden, n_layers=cfg.n_layers,
+    m = CVAEConfig(n_latent=cfg.n_latent, n_hidden=cfg.n_hidden, n_layers=cfg.layers_of(family, setup),
                    n_encoder_hidden=cfg.n_encoder_hidden, span_k=cfg.span_k)
     return cache.ensure_cvae(corpus, setup, w, m, tcfg, cfg.batch_size, cfg.beta, progress)
 

@@ -37,6 +37,7 @@ def test_every_model_is_trained_scored_and_shipped(toy_run):
     for key, e in res["models"].items():
         assert e["settings"] == TOY.training_settings(e["family"], e["setup"]) and e["wall_s"] > 0 and e["epochs"] == 1
         assert ("speaker_blstm_hidden" in e["settings"]) == (key in ("blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB"))
+        assert ("listener_cvae_layers" in e["settings"]) == (key == "cvae/listener_AB")
         assert e["corpus_fingerprint"] == res["corpus"]["fingerprint"] and len(e["code_fingerprint"]) == 16
         # our families' fingerprints add their own modules
         code = paper.LIVE_CODE if e["family"].startswith("causal_L") else {
@@ -49,6 +50,8 @@ def test_every_model_is_trained_scored_and_shipped(toy_run):
         assert {p.dtype for p in model.parameters()} == {torch.float32}
         if e["family"] == "blstm":  # the speaker BLSTMs have their own width
             assert ckpt["model_config"]["n_hidden"] == (10 if e["role"] == "speaker" else 8)
+        if e["family"] == "cvae":  # the listener CVAE has its own decoder depth
+            assert ckpt["model_config"]["n_layers"] == (2 if e["role"] == "speaker" else 1)
     saved = json.loads((out / "results.json").read_text())
     assert saved["format"] == paper.FORMAT and saved["models"].keys() == res["models"].keys()
 
@@ -129,6 +132,10 @@ def test_a_current_model_is_not_trained_again(toy_run, tmp_path):
     again = {k for k, e in res["models"].items() if not paper.is_current(
              e, wider, res["corpus"]["fingerprint"], e["code_fingerprint"], copy / e["checkpoint"])}
     assert again == {"blstm/speaker_A", "blstm/speaker_B", "blstm/speaker_AB"}
+    deeper = paper.PaperConfig(**{**TOY.__dict__, "listener_cvae_layers": 2})  # trains the listener CVAE again, only
+    again = {k for k, e in res["models"].items() if not paper.is_current(
+             e, deeper, res["corpus"]["fingerprint"], e["code_fingerprint"], copy / e["checkpoint"])}
+    assert again == {"cvae/listener_AB"}
 
 
 def test_the_report_is_written_again_from_results_alone(toy_run, tmp_path, capsys):
