@@ -309,16 +309,18 @@ updates of an epoch. Trained so at this scale (`headpose paper --only
 cvae/listener_AB` at commit 8ee4bb0, since reverted), the listener CVAE left its first lr phase after 31 epochs
 at a best validation loss of 92.1 (78.5 after 39 with 128), and after 66 epochs and 35.7 minutes it was still in
 the second, at 81.8 against 74.3 at the end of the 128 run: it would have fitted worse and still exceeded 40
-minutes, so it was stopped there. A shallower decoder fits the budget but not the speaker's result. The paper
-says only that the CVAE's encoder and decoder are BLSTMs (section 4.3), and a decoder layer is about a third of
-a training step. `bench/bench_cvae_depth.py --layers 1` trains the paper's CVAEs with a 1-layer decoder, as deep
-as their encoder, and everything else as here: cvae/listener_AB then takes 57 epochs in 26.0 minutes and
-cvae/speaker_AB 60 in 27.2 (45.0 and 35.7 with two layers, the table). The listener's test figures stay: one
-sample at 2.21 times the floor against 2.20, the mean of 16 samples at 1.32 against 1.35, spread 0.92 of the true
-against 0.94. The speaker's do not: its best validation loss is a little lower (67.20 against 67.92), but sampled
-from the prior, as Table 4 is, one sample lands at 3.36 times the floor against 2.28, the mean of 16 at 1.96
-against 1.41, with a spread of 1.22 of the true against 0.95. So the table keeps the 2-layer CVAEs, and
-cvae/listener_AB over the budget. The causal models of notebook 09
+minutes, so it was stopped there. A shallower decoder fits the budget, and keeps the listener's result but
+not the speaker's. The paper says only that the CVAE's encoder and decoder are BLSTMs (section 4.3), and a
+decoder layer is about a third of a training step. `bench/bench_cvae_depth.py --layers 1` trains the paper's
+CVAEs with a 1-layer decoder, as deep as their encoder, and everything else as here: cvae/listener_AB then took
+57 epochs in 26.0 minutes and cvae/speaker_AB 60 in 27.2, against 45.0 and 35.7 minutes with two layers. The
+listener's test figures stay: one sample at 2.21 times the floor against 2.20 with two layers, the mean of 16
+samples at 1.32 against 1.35, spread 0.92 of the true against 0.94. The speaker's do not: its best validation
+loss is a little lower (67.20 against 67.92), but sampled from the prior, as Table 4 is, one sample lands at
+3.36 times the floor against 2.28, the mean of 16 at 1.96 against 1.41, with a spread of 1.22 of the true
+against 0.95. So each CVAE has the depth that keeps its result within 40 minutes, as the speaker BLSTMs have
+their own width: the listener's decoder 1 layer (`listener_cvae_layers`; the table's model is the bench's,
+which `make paper` found in the checkpoint cache), the speaker's 2 (`n_layers`). The causal models of notebook 09
 (our addition) use the same window, hop, batch and protocol, with 64 units in their one direction: as many as
 the BLSTM's two directions together.
 
@@ -386,10 +388,10 @@ def mse_cells(t: dict) -> str:
 TIMING = ("Training is the sum of the epochs' times (each epoch's training and validation), over every session that "
           "ran the model: a resumed run's last process (`wall_s` in results.json) saw only its own epochs. Time per "
           "epoch is that sum over the epochs. One model's epochs cost the same work, yet the same epoch takes 1.5 "
-          "times longer in a slow hour on this machine than in a fast one, with nothing else running (cvae/listener_AB, "
-          "trained again from scratch by `headpose paper --only cvae/listener_AB` over two sessions, to the same "
-          "weights bit for bit: epochs 1-9 took 39-44 s, epochs 10-29 48-71 s, and epochs 30-57, a day later, 35-44 s), "
-          "so a model's time says how long it took, not what it costs.")
+          "times longer in a slow hour on this machine than in a fast one, with nothing else running (cvae/listener_AB "
+          "with a 2-layer decoder, trained again from scratch by `headpose paper --only cvae/listener_AB` over two "
+          "sessions, to the same weights bit for bit: epochs 1-9 took 39-44 s, epochs 10-29 48-71 s, and epochs "
+          "30-57, a day later, 35-44 s), so a model's time says how long it took, not what it costs.")
 
 
 def training_minutes(e: dict) -> float:
@@ -441,9 +443,9 @@ def write_report(res: dict, out: Path) -> Path:
             lines.append(f"| {k} (mean of {t['mean_of_samples']['n_samples']} samples) | | | | | | "
                          f"{mse_cells(t['mean_of_samples'])} | | |")
     lines += ["", TIMING]
-    first = next(iter(res["models"].values()), None)
-    if first:
-        lines += ["", "Settings: " + ", ".join(f"{k} = {v}" for k, v in first["settings"].items()), "", WHY, ""]
+    settings = {k: v for e in res["models"].values() for k, v in e["settings"].items()}  # each model's own fields too
+    if settings:
+        lines += ["", "Settings: " + ", ".join(f"{k} = {v}" for k, v in settings.items()), "", WHY, ""]
     tables = res.get("evaluation", {}).get("tables", {})
     if tables.get("test_recorded"):
         lines += ["## Tables 2-4 beside the paper's", ""]
