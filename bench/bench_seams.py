@@ -1,0 +1,124 @@
+"""Where the speaker BLSTMs' delta statistics come from at the paper's scale: the seams between inference windows.
+
+Table 2's cells are the median over a group's utterances of the largest |delta| each utterance reaches (Table
+1's statistic, `corpus/stats.py`), so one jump per utterance sets them. The paper predicts an utterance with its
+windows side by side (`recombination.paper_predict`, hop = n = 129), and where one window ends and the next
+begins the BLSTM's prediction jumps: it restarts from nothing it has heard. This bench takes the shipped
+paper-scale BLSTM of each setup given (results/paper/models/) on the test utterances that results/paper/ scores,
+and for each inference hop (the paper's 129, the training hop 12, every frame 1) prints
+- the Table cells over the generator's conditional mean's (16 alternatives, as results/paper/ estimates it) and
+  how many of the setup's cells lie within 25% of it (issue 12's goal: 8 of the 12 speaker cells);
+- at the paper's hop, the share of utterances whose largest |delta 2| of an axis lies within k // 2 frames of a
+  seam, beside the share of frames that lie there (what chance would give).
+It writes results/blstm_diagnosis/seams.json and .md (settings, commit, wall time):
+
+    OMP_NUM_THREADS=2 .venv/bin/python bench/bench_seams.py   # about 2 min
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from headpose_lib.app import paper_eval
+from headpose_lib.app.paper import RESULTS, PaperConfig, commit, model_path
+from headpose_lib.core.atomic import write_record
+from headpose_lib.core.conventions import AXES
+from headpose_lib.core.paths import REPO_ROOT
+from headpose_lib.corpus import stats
+from headpose_lib.corpus.load import load_corpus
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
+from headpose_lib.evaluation import sampling
+from headpose_lib.features.store import ensure_features
+from headpose_lib.models.registry import SETUPS, setup_utterances
+from headpose_lib.models.windows import WindowConfig, predict_utterance, window_starts
+from headpose_lib.training.cache import load_model
+
+OUT = REPO_ROOT / "results" / "blstm_diagnosis"
+
+
+def at_seams(pred: np.ndarray, starts: np.ndarray, reach: int) -> tuple[np.ndarray, float]:
+    """Whether each axis's largest |delta 2| (3,) lies within `reach` frames of a seam, and the share of frames there."""
+    d2 = np.abs(np.diff(pred, 2, axis=0))  # (T - 2, 3), delta 2 centred on frames 1 .. T - 2
+    frame = np.arange(1, len(pred) - 1)
+    near = np.zeros(len(frame), bool)
+    for s in starts[1:]:  # where a window begins after the one before it
+        near |= np.abs(frame - s) <= reach
+    return near[d2.argmax(0)], float(near.mean())
+
+
+def diagnose(root, prepared, store, split, setup: str, hops: list[int], k_alt: int) -> list[dict]:
+    """One row per group and hop: the Table cells over the conditional mean's, and at the paper's hop the seams."""
+    corpus, role = load_corpus(root), SETUPS[setup][0]
+    model, ckpt = load_model(model_path(RESULTS, "blstm", setup))
+    w = WindowConfig(**ckpt["extra"]["window"])
+    rows = []
+    for g in paper_eval.groups_of(setup):
+        test = [u for u in setup_utterances(split.of("test"), g) if prepared.usable(u, role)]
+        alts = paper_eval.alternatives(corpus, prepared, test, g, k_alt)
+        mean = stats.table1({g: [a.mean(0) for a in alts]})[g]  # the conditional mean's Table cells
+        for hop in hops:
+            preds = [predict_utterance(model, store.utterance(u), w, hop)[0] for u in test]  # (T, 3) each
+            t = stats.table1({g: preds})[g]
+            ratio = np.array([t["delta1"], t["delta2"]]) / np.array([mean["delta1"], mean["delta2"]])  # (2, 3)
+            row = {"setup": setup, "group": g, "hop": hop, "n_test": len(test), "ratio": ratio.round(3).tolist(),
+                   "cells_within": sampling.cells_within(ratio)}
+            if hop == w.n_steps:
+                seams = [at_seams(p, window_starts(len(p), w, hop), w.span_k // 2) for p in preds]
+                row["max_delta2_at_seam"] = np.mean([s[0] for s in seams], 0).round(3).tolist()  # (3,)
+                row["frames_at_seam"] = round(float(np.mean([s[1] for s in seams])), 3)
+            rows.append(row)
+    return rows
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--corpus", default=str(REPO_ROOT / "data" / "paper"), help="the paper corpus (`make paper` makes it)")
+    p.add_argument("--setups", nargs="*", default=["speaker_A", "speaker_B"])
+    p.add_argument("--hops", nargs="*", type=int, default=[PaperConfig().n_steps, PaperConfig().train_hop, 1])
+    p.add_argument("--out", default=str(OUT))
+    args = p.parse_args(argv)
+    t0 = time.perf_counter()
+    prepared, store, split = ensure_prepared(args.corpus), ensure_features(args.corpus), ensure_splits(args.corpus)
+    k_alt = PaperConfig().n_alternatives
+    rows = [r for s in args.setups for r in diagnose(args.corpus, prepared, store, split, s, args.hops, k_alt)]
+    for r in rows:
+        seam = (f"; largest |delta 2| at a seam {r['max_delta2_at_seam']} (x y z) of utterances, {r['frames_at_seam']}"
+                f" of frames there") if "max_delta2_at_seam" in r else ""
+        print(f"{r['group']} hop {r['hop']:>3}: delta1 {r['ratio'][0]}, delta2 {r['ratio'][1]} of the conditional "
+              f"mean's, {r['cells_within']} of 6 within 25%{seam}")
+    for hop in args.hops:
+        print(f"hop {hop}: {sum(r['cells_within'] for r in rows if r['hop'] == hop)} of "
+              f"{6 * len({r['group'] for r in rows})} cells within 25% of the conditional mean's")
+    record = {"command": "OMP_NUM_THREADS=2 .venv/bin/python bench/bench_seams.py", "commit": commit(),
+              "wall_s": round(time.perf_counter() - t0, 1), "corpus": str(args.corpus), "setups": args.setups,
+              "hops": args.hops, "alternatives": k_alt, "rows": rows}
+    path = write_record(args.out, "seams", record, markdown(record))
+    print(f"wrote {path} and seams.md in {record['wall_s'] / 60:.1f} min")
+
+
+def markdown(record: dict) -> str:
+    """The rows as markdown, with how they were made."""
+    axes = " ".join(AXES)
+    lines = ["# The speaker BLSTMs' delta statistics by inference hop (paper corpus, test utterances)", "",
+             f"`{record['command']}` at commit {record['commit']}, {record['wall_s'] / 60:.1f} min; the shipped "
+             f"models of results/paper/models/, the conditional mean from {record['alternatives']} alternatives. "
+             f"Ratios are the model's Table cell over the conditional mean's ({axes}); hop {record['hops'][0]} is the "
+             f"paper's recombination, windows side by side, which results/paper/ reports. At that hop, the share "
+             f"of utterances whose largest |delta 2| lies within k // 2 frames of a seam between windows, beside "
+             f"the share of frames there.", "",
+             "| group | hop | delta1 / cond. mean | delta2 / cond. mean | cells within 25% | largest delta2 at a seam "
+             f"({axes}) | frames at a seam |", "|---|---|---|---|---|---|---|"]
+    for r in record["rows"]:
+        f = (lambda v: " ".join(f"{x:.2f}" for x in v))
+        seam = (f"{f(r['max_delta2_at_seam'])} | {r['frames_at_seam']:.3f}") if "max_delta2_at_seam" in r else " | "
+        lines.append(f"| {r['group']} | {r['hop']} | {f(r['ratio'][0])} | {f(r['ratio'][1])} | {r['cells_within']}/6 | {seam} |")
+    lines += [""] + [f"Hop {h}: {sum(r['cells_within'] for r in record['rows'] if r['hop'] == h)} of "
+                     f"{6 * len({r['group'] for r in record['rows']})} cells within 25%." for h in record["hops"]]
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    main()
