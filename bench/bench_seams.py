@@ -99,6 +99,11 @@ def main(argv=None) -> None:
     print(f"wrote {path} and seams.md in {record['wall_s'] / 60:.1f} min")
 
 
+def xyz(values) -> str:
+    """Three figures of an axis each, two decimals."""
+    return " ".join(f"{v:.2f}" for v in values)
+
+
 def markdown(record: dict) -> str:
     """The rows as markdown, with how they were made."""
     axes = " ".join(AXES)
@@ -112,9 +117,9 @@ def markdown(record: dict) -> str:
              "| group | hop | delta1 / cond. mean | delta2 / cond. mean | cells within 25% | largest delta2 at a seam "
              f"({axes}) | frames at a seam |", "|---|---|---|---|---|---|---|"]
     for r in record["rows"]:
-        f = (lambda v: " ".join(f"{x:.2f}" for x in v))
-        seam = (f"{f(r['max_delta2_at_seam'])} | {r['frames_at_seam']:.3f}") if "max_delta2_at_seam" in r else " | "
-        lines.append(f"| {r['group']} | {r['hop']} | {f(r['ratio'][0])} | {f(r['ratio'][1])} | {r['cells_within']}/6 | {seam} |")
+        seam = f"{xyz(r['max_delta2_at_seam'])} | {r['frames_at_seam']:.3f}" if "max_delta2_at_seam" in r else " | "
+        lines.append(f"| {r['group']} | {r['hop']} | {xyz(r['ratio'][0])} | {xyz(r['ratio'][1])} | "
+                     f"{r['cells_within']}/6 | {seam} |")
     lines += [""] + [f"Hop {h}: {sum(r['cells_within'] for r in record['rows'] if r['hop'] == h)} of "
                      f"{6 * len({r['group'] for r in record['rows']})} cells within 25%." for h in record["hops"]]
     return "\n".join(lines) + "\n"

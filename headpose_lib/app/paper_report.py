@@ -385,6 +385,17 @@ def mse_cells(t: dict) -> str:
             f"[{t['over_mean_pose_ci'][0]:.2f}, {t['over_mean_pose_ci'][1]:.2f}] | {fl}")
 
 
+DELTA_GOAL = """Why the speaker BLSTM's delta goal fails (our diagnosis; `bench/bench_seams.py`, results/blstm_diagnosis/seams.md,
+on the shipped models and the same test utterances). Of the five cells out, four are yaw: the BLSTM's yaw deltas
+are 0.04-0.38 of the conditional mean's at every inference hop, and with the paper's 0.35-0.68 of the mean blind
+to the bob's side (the claim above). The fifth, speaker_B's delta 2 roll at 3.12, comes from the seams between
+the paper's windows. A Table cell is the median over utterances of the largest |delta| each reaches, and where
+one window ends and the next begins the prediction jumps: the largest |delta 2| of an utterance lies within
+k // 2 frames of a seam in 14-35% of the utterances by setup and axis (35% for speaker_B's roll), against 5.6%
+of the frames that lie there. With windows 12 frames apart the cell falls to 1.66 and with one at every frame to
+1.14, while other cells fall below 0.75 (speaker_B's delta 2 nod to 0.72 and 0.52): 6 and 7 of 12 cells, against
+7 with the paper's recombination, which the tables keep (section 7)."""
+
 TIMING = ("Training is the sum of the epochs' times (each epoch's training and validation), over every session that "
           "ran the model: a resumed run's last process (`wall_s` in results.json) saw only its own epochs. Time per "
           "epoch is that sum over the epochs. One model's epochs cost the same work, yet the same epoch takes 1.5 "
@@ -460,6 +471,7 @@ def write_report(res: dict, out: Path) -> Path:
     lines += summary_tables(res.get("evaluation", {}).get("summary", {}))
     lines += ["## The paper's claims at this scale", "", "| claim | at the paper's scale | numbers |", "|---|---|---|"]
     lines += [f"| {c} | {v} | {n} |" for c, v, n in claims(res)]
+    lines += ["", DELTA_GOAL]
     lines += live_table(res.get("live", {}))
     lines += [""] + [f"![{p.stem}]({p.name})" for p in figs] + [""]
     write_text(out / "REPORT.md", "\n".join(lines))
