@@ -8,6 +8,8 @@ paper-scale BLSTM of each setup given (results/paper/models/) on the test uttera
 and for each inference hop (the paper's 129, the training hop 12, every frame 1) prints
 - the Table cells over the generator's conditional mean's (16 alternatives, as results/paper/ estimates it) and
   how many of the setup's cells lie within 25% of it (issue 12's goal: 8 of the 12 speaker cells);
+- the test MSE over the floor (the conditional mean's error, as results/paper/ estimates it), which the seams
+  might raise as well;
 - at the paper's hop, the share of utterances whose largest |delta 2| of an axis lies within k // 2 frames of a
   seam, beside the share of frames that lie there (what chance would give).
 It writes results/blstm_diagnosis/seams.json and .md (settings, commit, wall time):
@@ -59,12 +61,15 @@ def diagnose(root, prepared, store, split, setup: str, hops: list[int], k_alt: i
         test = [u for u in setup_utterances(split.of("test"), g) if prepared.usable(u, role)]
         alts = paper_eval.alternatives(corpus, prepared, test, g, k_alt)
         mean = stats.table1({g: [a.mean(0) for a in alts]})[g]  # the conditional mean's Table cells
+        true = [prepared.track(u, role) for u in test]
+        floor = sum(((a.mean(0) - t) ** 2).sum() * k_alt / (k_alt + 1) for a, t in zip(alts, true))  # as score_model
         for hop in hops:
             preds = [predict_utterance(model, store.utterance(u), w, hop)[0] for u in test]  # (T, 3) each
             t = stats.table1({g: preds})[g]
             ratio = np.array([t["delta1"], t["delta2"]]) / np.array([mean["delta1"], mean["delta2"]])  # (2, 3)
             row = {"setup": setup, "group": g, "hop": hop, "n_test": len(test), "ratio": ratio.round(3).tolist(),
-                   "cells_within": sampling.cells_within(ratio)}
+                   "cells_within": sampling.cells_within(ratio),
+                   "mse_over_floor": round(float(sum(((p - t) ** 2).sum() for p, t in zip(preds, true)) / floor), 3)}
             if hop == w.n_steps:
                 seams = [at_seams(p, window_starts(len(p), w, hop), w.span_k // 2) for p in preds]
                 row["max_delta2_at_seam"] = np.mean([s[0] for s in seams], 0).round(3).tolist()  # (3,)
@@ -88,7 +93,7 @@ def main(argv=None) -> None:
         seam = (f"; largest |delta 2| at a seam {r['max_delta2_at_seam']} (x y z) of utterances, {r['frames_at_seam']}"
                 f" of frames there") if "max_delta2_at_seam" in r else ""
         print(f"{r['group']} hop {r['hop']:>3}: delta1 {r['ratio'][0]}, delta2 {r['ratio'][1]} of the conditional "
-              f"mean's, {r['cells_within']} of 6 within 25%{seam}")
+              f"mean's, {r['cells_within']} of 6 within 25%, MSE {r['mse_over_floor']:.3f} of the floor{seam}")
     for hop in args.hops:
         print(f"hop {hop}: {sum(r['cells_within'] for r in rows if r['hop'] == hop)} of "
               f"{6 * len({r['group'] for r in rows})} cells within 25% of the conditional mean's")
@@ -114,12 +119,12 @@ def markdown(record: dict) -> str:
              f"paper's recombination, windows side by side, which results/paper/ reports. At that hop, the share "
              f"of utterances whose largest |delta 2| lies within k // 2 frames of a seam between windows, beside "
              f"the share of frames there.", "",
-             "| group | hop | delta1 / cond. mean | delta2 / cond. mean | cells within 25% | largest delta2 at a seam "
-             f"({axes}) | frames at a seam |", "|---|---|---|---|---|---|---|"]
+             "| group | hop | delta1 / cond. mean | delta2 / cond. mean | cells within 25% | MSE / floor | largest delta2 "
+             f"at a seam ({axes}) | frames at a seam |", "|---|---|---|---|---|---|---|---|"]
     for r in record["rows"]:
         seam = f"{xyz(r['max_delta2_at_seam'])} | {r['frames_at_seam']:.3f}" if "max_delta2_at_seam" in r else " | "
         lines.append(f"| {r['group']} | {r['hop']} | {xyz(r['ratio'][0])} | {xyz(r['ratio'][1])} | "
-                     f"{r['cells_within']}/6 | {seam} |")
+                     f"{r['cells_within']}/6 | {r['mse_over_floor']:.3f} | {seam} |")
     lines += [""] + [f"Hop {h}: {sum(r['cells_within'] for r in record['rows'] if r['hop'] == h)} of "
                      f"{6 * len({r['group'] for r in record['rows']})} cells within 25%." for h in record["hops"]]
     return "\n".join(lines) + "\n"
