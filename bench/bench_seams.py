@@ -10,8 +10,8 @@ and for each inference hop (the paper's 129, the training hop 12, every frame 1)
   how many of the setup's cells lie within 25% of it (issue 12's goal: 8 of the 12 speaker cells);
 - the test MSE over the floor (the conditional mean's error, as results/paper/ estimates it), which the seams
   might raise as well;
-- at the paper's hop, the share of utterances whose largest |delta 2| of an axis lies within k // 2 frames of a
-  seam, beside the share of frames that lie there (what chance would give).
+- at the paper's hop, the share of utterances whose largest |delta 2| of an axis lies at a seam, within k // 2 + 1
+  frames (`recombination.seam_peaks`), beside the share of frames that lie there (what chance would give).
 It writes results/blstm_diagnosis/seams.json and .md (settings, commit, wall time):
 
     OMP_NUM_THREADS=2 .venv/bin/python bench/bench_seams.py   # about 2 min
@@ -32,23 +32,13 @@ from headpose_lib.core.paths import REPO_ROOT
 from headpose_lib.corpus import stats
 from headpose_lib.corpus.load import load_corpus
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
-from headpose_lib.evaluation import sampling
+from headpose_lib.evaluation import recombination, sampling
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models.registry import SETUPS, setup_utterances
-from headpose_lib.models.windows import WindowConfig, predict_utterance, window_starts
+from headpose_lib.models.windows import WindowConfig, predict_utterance
 from headpose_lib.training.cache import load_model
 
 OUT = REPO_ROOT / "results" / "blstm_diagnosis"
-
-
-def at_seams(pred: np.ndarray, starts: np.ndarray, reach: int) -> tuple[np.ndarray, float]:
-    """Whether each axis's largest |delta 2| (3,) lies within `reach` frames of a seam, and the share of frames there."""
-    d2 = np.abs(np.diff(pred, 2, axis=0))  # (T - 2, 3), delta 2 centred on frames 1 .. T - 2
-    frame = np.arange(1, len(pred) - 1)
-    near = np.zeros(len(frame), bool)
-    for s in starts[1:]:  # where a window begins after the one before it
-        near |= np.abs(frame - s) <= reach
-    return near[d2.argmax(0)], float(near.mean())
 
 
 def diagnose(root, prepared, store, split, setup: str, hops: list[int], k_alt: int) -> list[dict]:
@@ -71,7 +61,7 @@ def diagnose(root, prepared, store, split, setup: str, hops: list[int], k_alt: i
                    "cells_within": sampling.cells_within(ratio),
                    "mse_over_floor": round(float(sum(((p - t) ** 2).sum() for p, t in zip(preds, true)) / floor), 3)}
             if hop == w.n_steps:
-                seams = [at_seams(p, window_starts(len(p), w, hop), w.span_k // 2) for p in preds]
+                seams = [recombination.seam_peaks(p, w, hop) for p in preds]
                 row["max_delta2_at_seam"] = np.mean([s[0] for s in seams], 0).round(3).tolist()  # (3,)
                 row["frames_at_seam"] = round(float(np.mean([s[1] for s in seams])), 3)
             rows.append(row)
@@ -117,8 +107,8 @@ def markdown(record: dict) -> str:
              f"models of results/paper/models/, the conditional mean from {record['alternatives']} alternatives. "
              f"Ratios are the model's Table cell over the conditional mean's ({axes}); hop {record['hops'][0]} is the "
              f"paper's recombination, windows side by side, which results/paper/ reports. At that hop, the share "
-             f"of utterances whose largest |delta 2| lies within k // 2 frames of a seam between windows, beside "
-             f"the share of frames there.", "",
+             f"of utterances whose largest |delta 2| lies at a seam between windows (within k // 2 + 1 frames, "
+             f"`recombination.seam_peaks`), beside the share of frames there.", "",
              "| group | hop | delta1 / cond. mean | delta2 / cond. mean | cells within 25% | MSE / floor | largest delta2 "
              f"at a seam ({axes}) | frames at a seam |", "|---|---|---|---|---|---|---|---|"]
     for r in record["rows"]:

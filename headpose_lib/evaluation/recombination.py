@@ -10,6 +10,10 @@ frames of that overlap get up to 2k values. `compare` puts the two side by side 
 They do not give the same statistics (ours is markedly smoother: notebook 05 measures by how much), so the
 tables use the paper's: `scoring.model_predictor` and `headpose predict` put the windows side by side unless
 given another hop (hop=cfg.hop is ours, the training stride).
+
+Table 1's statistic is the median over utterances of the largest |delta| each reaches, so one jump an utterance
+sets a cell. Side by side, the prediction jumps where one window ends and the next begins, restarting from
+nothing it has heard: `seam_peaks` says how often an utterance's largest |delta 2| lies at such a seam.
 """
 
 from __future__ import annotations
@@ -20,9 +24,9 @@ import numpy as np
 
 from headpose_lib.core.errors import HeadposeError
 from headpose_lib.corpus import stats
-from headpose_lib.models.windows import WindowConfig, predict_utterance
+from headpose_lib.models.windows import WindowConfig, predict_utterance, window_starts
 
-__all__ = ["compare", "paper_hop", "paper_predict"]
+__all__ = ["compare", "paper_hop", "paper_predict", "seam_peaks"]
 
 
 def paper_hop(cfg: WindowConfig) -> int:
@@ -49,3 +53,19 @@ def compare(model, features: Sequence[np.ndarray], cfg: WindowConfig, hop: int |
         out[f"{name} per frame"] = {"mean": float(counts.mean()), "max": int(counts.max())}
     out["ratio"] = np.array([np.divide(out["ours"][d], out["paper"][d]) for d in ("delta1", "delta2")])  # (2, 3)
     return out
+
+
+def seam_peaks(pred: np.ndarray, cfg: WindowConfig, hop: int | None = None) -> tuple[np.ndarray, float]:
+    """Whether each axis's largest |delta 2| lies at a seam between windows, (3,) bool, and the share of frames there."""
+    # at a seam: within k // 2 + 1 frames of where a window `hop` after the one before it begins (the paper's hop
+    # by default), as far as the two windows' spans mix and a delta 2 centred next to them reads them; the share
+    # of frames there is what chance would give
+    if len(pred) < 3:
+        raise HeadposeError(None, f"seam_peaks needs at least 3 frames, got {len(pred)}")
+    starts = window_starts(len(pred), cfg, paper_hop(cfg) if hop is None else hop)
+    d2 = np.abs(np.diff(np.asarray(pred), 2, axis=0))  # (T - 2, 3), delta 2 centred on frames 1 .. T - 2
+    frame = np.arange(1, len(pred) - 1)  # (T - 2,)
+    near = np.zeros(len(frame), bool)
+    for s in starts[1:]:
+        near |= np.abs(frame - s) <= cfg.span_k // 2 + 1
+    return near[d2.argmax(0)], float(near.mean())

@@ -63,3 +63,22 @@ def test_the_summary_rows_can_predict_the_papers_way(tiny_corpus):
             for hop in (None, CFG.hop)}
     np.testing.assert_array_equal(rows[None](None, f, None)[0], recombination.paper_predict(_Spans(0.3), f, CFG)[0])
     assert not np.allclose(rows[None](None, f, None), rows[CFG.hop](None, f, None))  # the paper's by default, not ours
+
+
+def test_an_utterance_s_largest_jump_is_found_at_a_seam_or_not():
+    track = np.zeros((300, 3))
+    track[128:, 0] += 1.0  # a step at the seam where the third window begins (windows 0, 64, 128, 192, 236)
+    track[100:, 1] += 1.0  # a step between two seams
+    track[:, 2] = np.sin(np.arange(300) / 20.0) ** 3  # smooth, its largest bend wherever the curve puts it
+    at, share = recombination.seam_peaks(track, CFG)
+    bend = int(np.abs(np.diff(track[:, 2], 2)).argmax()) + 1
+    assert at.tolist() == [True, False, any(abs(bend - s) <= 5 for s in (64, 128, 192, 236))]
+    assert share == pytest.approx(4 * (CFG.span_k + 2) / 298)  # four seams, k + 2 frames each, of the 298 with a delta 2
+    assert recombination.seam_peaks(track, CFG, hop=CFG.hop)[1] > 5 * share  # windows 8 apart: seams most everywhere
+    for n in (300, 451, 640):
+        jumpy, _ = recombination.paper_predict(_Spans(0.3), _features(n), CFG)
+        assert recombination.seam_peaks(jumpy, CFG)[0].all()  # windows that disagree jump where they meet
+        smooth, _ = recombination.paper_predict(_Spans(0.0), _features(n), CFG)
+        assert not recombination.seam_peaks(smooth, CFG)[0].any()  # negative control: windows that agree do not
+    with pytest.raises(HeadposeError, match="at least 3 frames"):
+        recombination.seam_peaks(track[:2], CFG)
