@@ -5,7 +5,8 @@ Table 2's cells are the median over a group's utterances of the largest |delta| 
 windows side by side (`recombination.paper_predict`, hop = n = 129), and where one window ends and the next
 begins the BLSTM's prediction jumps: it restarts from nothing it has heard. This bench takes the shipped
 paper-scale BLSTM of each setup given (results/paper/models/) on the test utterances that results/paper/ scores,
-and for each inference hop (the paper's 129, the training hop 12, every frame 1) prints
+and for each inference hop (the paper's 129, the training hop 12, every frame 1), and for one pass over the
+whole utterance with no seams at all (`recombination.whole_predict`, longer than any window it trained on), prints
 - the Table cells over the generator's conditional mean's (16 alternatives, as results/paper/ estimates it) and
   how many of the setup's cells lie within 25% of it (issue 12's goal: 8 of the 12 speaker cells);
 - the test MSE over the floor (the conditional mean's error, as results/paper/ estimates it), which the seams
@@ -53,8 +54,9 @@ def diagnose(root, prepared, store, split, setup: str, hops: list[int], k_alt: i
         mean = stats.table1({g: [a.mean(0) for a in alts]})[g]  # the conditional mean's Table cells
         true = [prepared.track(u, role) for u in test]
         floor = sum(((a.mean(0) - t) ** 2).sum() * k_alt / (k_alt + 1) for a, t in zip(alts, true))  # as score_model
-        for hop in hops:
-            preds = [predict_utterance(model, store.utterance(u), w, hop)[0] for u in test]  # (T, 3) each
+        for hop in [*hops, "whole"]:
+            preds = [recombination.whole_predict(model, store.utterance(u), w) if hop == "whole" else
+                     predict_utterance(model, store.utterance(u), w, hop)[0] for u in test]  # (T, 3) each
             t = stats.table1({g: preds})[g]
             ratio = np.array([t["delta1"], t["delta2"]]) / np.array([mean["delta1"], mean["delta2"]])  # (2, 3)
             row = {"setup": setup, "group": g, "hop": hop, "n_test": len(test), "ratio": ratio.round(3).tolist(),
@@ -84,7 +86,7 @@ def main(argv=None) -> None:
                 f" of frames there") if "max_delta2_at_seam" in r else ""
         print(f"{r['group']} hop {r['hop']:>3}: delta1 {r['ratio'][0]}, delta2 {r['ratio'][1]} of the conditional "
               f"mean's, {r['cells_within']} of 6 within 25%, MSE {r['mse_over_floor']:.3f} of the floor{seam}")
-    for hop in args.hops:
+    for hop in [*args.hops, "whole"]:
         print(f"hop {hop}: {sum(r['cells_within'] for r in rows if r['hop'] == hop)} of "
               f"{6 * len({r['group'] for r in rows})} cells within 25% of the conditional mean's")
     record = {"command": "OMP_NUM_THREADS=2 .venv/bin/python bench/bench_seams.py", "commit": commit(),
@@ -106,7 +108,8 @@ def markdown(record: dict) -> str:
              f"`{record['command']}` at commit {record['commit']}, {record['wall_s'] / 60:.1f} min; the shipped "
              f"models of results/paper/models/, the conditional mean from {record['alternatives']} alternatives. "
              f"Ratios are the model's Table cell over the conditional mean's ({axes}); hop {record['hops'][0]} is the "
-             f"paper's recombination, windows side by side, which results/paper/ reports. At that hop, the share "
+             f"paper's recombination, windows side by side, which results/paper/ reports, and hop `whole` one pass "
+             f"over the whole utterance (`recombination.whole_predict`). At the paper's hop, the share "
              f"of utterances whose largest |delta 2| lies at a seam between windows (within k // 2 + 1 frames, "
              f"`recombination.seam_peaks`), beside the share of frames there.", "",
              "| group | hop | delta1 / cond. mean | delta2 / cond. mean | cells within 25% | MSE / floor | largest delta2 "
@@ -116,7 +119,7 @@ def markdown(record: dict) -> str:
         lines.append(f"| {r['group']} | {r['hop']} | {xyz(r['ratio'][0])} | {xyz(r['ratio'][1])} | "
                      f"{r['cells_within']}/6 | {r['mse_over_floor']:.3f} | {seam} |")
     lines += [""] + [f"Hop {h}: {sum(r['cells_within'] for r in record['rows'] if r['hop'] == h)} of "
-                     f"{6 * len({r['group'] for r in record['rows']})} cells within 25%." for h in record["hops"]]
+                     f"{6 * len({r['group'] for r in record['rows']})} cells within 25%." for h in [*record["hops"], "whole"]]
     return "\n".join(lines) + "\n"
 
 

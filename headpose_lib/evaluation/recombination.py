@@ -14,6 +14,7 @@ given another hop (hop=cfg.hop is ours, the training stride).
 Table 1's statistic is the median over utterances of the largest |delta| each reaches, so one jump an utterance
 sets a cell. Side by side, the prediction jumps where one window ends and the next begins, restarting from
 nothing it has heard: `seam_peaks` says how often an utterance's largest |delta 2| lies at such a seam.
+`whole_predict` has none: the network reads the whole utterance as one window, longer than any it trained on.
 """
 
 from __future__ import annotations
@@ -21,12 +22,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+import torch
 
 from headpose_lib.core.errors import HeadposeError
 from headpose_lib.corpus import stats
 from headpose_lib.models.windows import WindowConfig, predict_utterance, window_starts
 
-__all__ = ["compare", "paper_hop", "paper_predict", "seam_peaks"]
+__all__ = ["compare", "paper_hop", "paper_predict", "seam_peaks", "whole_predict"]
 
 
 def paper_hop(cfg: WindowConfig) -> int:
@@ -53,6 +55,23 @@ def compare(model, features: Sequence[np.ndarray], cfg: WindowConfig, hop: int |
         out[f"{name} per frame"] = {"mean": float(counts.mean()), "max": int(counts.max())}
     out["ratio"] = np.array([np.divide(out["ours"][d], out["paper"][d]) for d in ("delta1", "delta2")])  # (2, 3)
     return out
+
+
+def whole_predict(model, features: np.ndarray, cfg: WindowConfig) -> np.ndarray:
+    """The mean trajectory (T, 3) of one pass over the whole utterance: every step's span, no seams."""
+    x = torch.from_numpy(np.asarray(features, np.float32))[None]  # (1, T, 40)
+    was_training = model.training
+    model.eval()
+    try:
+        with torch.no_grad():
+            out = model(x)[0].cpu().numpy().astype(np.float64)  # (T, k, 3)
+    finally:
+        model.train(was_training)
+    frame = np.arange(len(x[0]))[:, None] + cfg.offsets()  # (T, k): the frame each prediction lands on
+    valid = (frame >= 0) & (frame < len(x[0]))
+    count = np.bincount(frame[valid], minlength=len(x[0]))  # (T,), at least 1: the centred offset lands on every frame
+    total = np.stack([np.bincount(frame[valid], out[..., a][valid], minlength=len(x[0])) for a in range(3)], 1)
+    return (total / count[:, None]).astype(np.float32)
 
 
 def seam_peaks(pred: np.ndarray, cfg: WindowConfig, hop: int | None = None) -> tuple[np.ndarray, float]:

@@ -82,3 +82,14 @@ def test_an_utterance_s_largest_jump_is_found_at_a_seam_or_not():
         assert not recombination.seam_peaks(smooth, CFG)[0].any()  # negative control: windows that agree do not
     with pytest.raises(HeadposeError, match="at least 3 frames"):
         recombination.seam_peaks(track[:2], CFG)
+
+
+def test_one_pass_over_the_whole_utterance_has_no_seams():
+    f = _features(451)
+    agree = recombination.whole_predict(_Spans(0.0), f, CFG)
+    np.testing.assert_allclose(agree, recombination.paper_predict(_Spans(0.0), f, CFG)[0], atol=1e-6)  # same frames
+    model = _Spans(0.3).train()
+    whole = recombination.whole_predict(model, f, CFG)  # one window: a single wobble, nowhere to jump
+    assert whole.shape == (451, 3) and model.training  # the model is left as it was given
+    assert not recombination.seam_peaks(whole, CFG)[0].any() and recombination.seam_peaks(
+        recombination.paper_predict(_Spans(0.3), f, CFG)[0], CFG)[0].all()
