@@ -387,16 +387,18 @@ def mse_cells(t: dict) -> str:
 
 DELTA_GOAL = """Why the speaker BLSTM's delta goal fails (our diagnosis; `bench/bench_seams.py`, results/blstm_diagnosis/seams.md,
 on the shipped models and the same test utterances). Of the five cells out, four are yaw: the BLSTM's yaw deltas
-are 0.04-0.38 of the conditional mean's at every inference hop, and with the paper's 0.35-0.68 of the mean blind
+are 0.04-0.39 of the conditional mean's at every inference hop, and with the paper's 0.35-0.68 of the mean blind
 to the bob's side (the claim above). The fifth, speaker_B's delta 2 roll at 3.12, comes from the seams between the
 paper's windows. A Table cell is the median over utterances of the largest |delta| each reaches, and where one
 window ends and the next begins the prediction jumps: the largest |delta 2| of an utterance's nod or roll lies at
 a seam (within k // 2 + 1 frames, as far as two windows' spans mix) in 70-84% of the utterances (yaw 26% and 58%),
-against 6.8-6.9% of the frames that lie there. With windows 12 frames apart the cell falls to 1.66 and with one at
-every frame to 1.14, while other cells fall below 0.75 (speaker_B's delta 2 nod to 0.72 and 0.52): 6 and 7 of 12
+against 6.8-6.9% of the frames that lie there. With windows 12 frames apart the cell falls to 1.66, with one at
+every frame to 1.14, and in one pass over the whole utterance (no seams, but longer than any window it trained on)
+to 1.27, while other cells fall below 0.75 (speaker_B's delta 2 nod to 0.72, 0.52 and 0.56): 6, 7 and 6 of 12
 cells, against 7 with the paper's recombination, which the tables keep (section 7). Nor do the seams hold back the
-MSE goal: with windows 12 frames apart the MSE is 1.14 and 1.11 times the floor (speaker_A, speaker_B), and with
-one at every frame 1.15 and 1.13, against 1.16 and 1.13 side by side."""
+MSE goal: with windows 12 frames apart the MSE is 1.14 and 1.11 times the floor (speaker_A, speaker_B), with one
+at every frame 1.15 and 1.13, and in one pass 1.14 and 1.13, against 1.16 and 1.13 side by side: what a model
+trained on 129-frame windows misses, it misses however it is read."""
 
 TIMING = ("Training is the sum of the epochs' times (each epoch's training and validation), over every session that "
           "ran the model: a resumed run's last process (`wall_s` in results.json) saw only its own epochs. Time per "
