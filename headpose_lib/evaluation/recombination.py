@@ -59,7 +59,7 @@ def compare(model, features: Sequence[np.ndarray], cfg: WindowConfig, hop: int |
 
 def whole_predict(model, features: np.ndarray, cfg: WindowConfig) -> np.ndarray:
     """The mean trajectory (T, 3) of one pass over the whole utterance: every step's span, no seams."""
-    x = torch.from_numpy(np.asarray(features, np.float32))[None]  # (1, T, 40)
+    x, n_frames = torch.from_numpy(np.asarray(features, np.float32))[None], len(features)  # (1, T, 40)
     was_training = model.training
     model.eval()
     try:
@@ -67,10 +67,10 @@ def whole_predict(model, features: np.ndarray, cfg: WindowConfig) -> np.ndarray:
             out = model(x)[0].cpu().numpy().astype(np.float64)  # (T, k, 3)
     finally:
         model.train(was_training)
-    frame = np.arange(len(x[0]))[:, None] + cfg.offsets()  # (T, k): the frame each prediction lands on
-    valid = (frame >= 0) & (frame < len(x[0]))
-    count = np.bincount(frame[valid], minlength=len(x[0]))  # (T,), at least 1: the centred offset lands on every frame
-    total = np.stack([np.bincount(frame[valid], out[..., a][valid], minlength=len(x[0])) for a in range(3)], 1)
+    frame = np.arange(n_frames)[:, None] + cfg.offsets()  # (T, k): the frame each prediction lands on
+    valid = (frame >= 0) & (frame < n_frames)
+    count = np.bincount(frame[valid], minlength=n_frames)  # (T,), at least 1: the centred offset lands on every frame
+    total = np.stack([np.bincount(frame[valid], out[..., a][valid], minlength=n_frames) for a in range(3)], 1)  # (T, 3)
     return (total / count[:, None]).astype(np.float32)
 
 
