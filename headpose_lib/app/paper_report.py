@@ -422,14 +422,16 @@ def timing(e: dict) -> str:
 def budget_claims(res: dict) -> list[tuple[str, str, str]]:
     """Issue 12's budget, every model of Tables 2-4 within BUDGET_MIN minutes of training; and ours beside it."""
     out = []
-    for name, keep in (("Every model of Tables 2-4 (with the combined BLSTMs) trains within", lambda f: f in TABLES),
-                       ("Our additions (notebooks 07 and 09) train within", lambda f: f not in TABLES)):
+    for name, keep, whose in (("Every model of Tables 2-4 (with the combined BLSTMs) trains within", lambda f: f in TABLES,
+                                "issue 12's goal"),
+                               ("Our additions (notebooks 07 and 09) train within", lambda f: f not in TABLES,
+                                "issue 12's budget for the paper's models, held to ours")):
         mins = {k: training_minutes(e) for k, e in res["models"].items() if keep(e["family"])}
         if not mins:
             continue
         over = {k: v for k, v in mins.items() if v > BUDGET_MIN}
         longest = max(mins, key=mins.get)
-        out.append((f"{name} {BUDGET_MIN} minutes on this machine (issue 12's goal)", verdict_of(not over),
+        out.append((f"{name} {BUDGET_MIN} minutes on this machine ({whose})", verdict_of(not over),
                     ("over it: " + ", ".join(f"{k} {v:.1f} min" for k, v in sorted(over.items(), key=lambda kv: -kv[1]))
                      if over else f"the longest {longest} {mins[longest]:.1f} min") + f"; {len(mins)} models"))
     return out
