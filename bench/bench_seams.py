@@ -15,7 +15,7 @@ whole utterance with no seams at all (`recombination.whole_predict`, longer than
   frames (`recombination.seam_peaks`), beside the share of frames that lie there (what chance would give).
 It writes results/blstm_diagnosis/seams.json and .md (settings, commit, wall time):
 
-    OMP_NUM_THREADS=2 .venv/bin/python bench/bench_seams.py   # about 2 min
+    OMP_NUM_THREADS=2 .venv/bin/python bench/bench_seams.py   # about a minute
 """
 
 from __future__ import annotations
@@ -57,8 +57,8 @@ def diagnose(root, prepared, store, split, setup: str, hops: list[int], k_alt: i
         for hop in [*hops, "whole"]:
             preds = [recombination.whole_predict(model, store.utterance(u), w) if hop == "whole" else
                      predict_utterance(model, store.utterance(u), w, hop)[0] for u in test]  # (T, 3) each
-            t = stats.table1({g: preds})[g]
-            ratio = np.array([t["delta1"], t["delta2"]]) / np.array([mean["delta1"], mean["delta2"]])  # (2, 3)
+            table = stats.table1({g: preds})[g]
+            ratio = np.array([table["delta1"], table["delta2"]]) / np.array([mean["delta1"], mean["delta2"]])  # (2, 3)
             row = {"setup": setup, "group": g, "hop": hop, "n_test": len(test), "ratio": ratio.round(3).tolist(),
                    "cells_within": sampling.cells_within(ratio),
                    "mse_over_floor": round(float(sum(((p - t) ** 2).sum() for p, t in zip(preds, true)) / floor), 3)}
