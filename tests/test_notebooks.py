@@ -24,3 +24,28 @@ def test_notebook_conventions(path):
     assert "HEADPOSE_CORPUS" in params, "the parameters cell reads the one path setting"
     assert any(line.strip().startswith("assert") or "assert " in line
                for c in code for line in "".join(c["source"]).splitlines()), "a notebook checks its claims"
+
+
+PAPER_SIZES = {"N_STEPS": "n_steps", "SPAN_K": "span_k", "BLSTM_SPAN_K": "span_k", "TRAIN_HOP": "train_hop",
+               "CAUSAL_HOP": "train_hop", "N_HIDDEN": "n_hidden", "BLSTM_HIDDEN": "n_hidden", "N_LAYERS": "n_layers",
+               "BATCH_SIZE": "batch_size", "MAX_EPOCHS": "max_epochs", "PATIENCE": "patience", "N_PRIOR": "n_prior",
+               "N_MOTION_HIDDEN": "n_motion_hidden", "N_LATENT": "n_latent", "N_ENCODER_HIDDEN": "n_encoder_hidden",
+               "BETA": "beta", "N_SAMPLES": "n_samples"}  # configs/paper.yaml's name: PaperConfig's field
+
+
+def test_the_paper_config_declares_notebook_parameters_at_make_paper_s_sizes():
+    import yaml
+
+    from headpose_lib.app.paper import PaperConfig
+    config = yaml.safe_load((NOTEBOOKS[0].parent.parent / "configs" / "paper.yaml").read_text())
+    declared = set()
+    for path in NOTEBOOKS:
+        cells = json.loads(path.read_text())["cells"]
+        source = "".join(next(c for c in cells if "parameters" in c["metadata"].get("tags", []))["source"])
+        declared |= {line.split(":")[0] for line in source.splitlines() if ":" in line and line[:1].isupper()}
+    assert set(config) <= declared, f"configs/paper.yaml sets names no notebook declares: {set(config) - declared}"
+    sizes = PaperConfig()
+    assert set(PAPER_SIZES) <= set(config)
+    for name, field in PAPER_SIZES.items():
+        assert config[name] == getattr(sizes, field), f"configs/paper.yaml {name}: {config[name]}, make paper's " \
+                                                      f"{field} is {getattr(sizes, field)}"
