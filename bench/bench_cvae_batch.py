@@ -1,13 +1,14 @@
 """Training windows per second of the paper's CVAE (Table 4) at several batches, side by side in one run.
 
-`make paper` trains the CVAEs with their own batch (`PaperConfig.cvae_batch_size`). Each loop is `train()`
-itself, one epoch from the same fresh weights, on the first `--windows` training windows of a combined setup
-of the corpus, at the paper's window (n = 129, k = 9), the paper run's CVAE (32 units) and its hop, under
-bfloat16 autocast. The batches alternate (128, 256, 512, 128, ...) so that a busy machine slows them alike;
+`make paper` trains the CVAEs in batches of `PaperConfig.batch_size` (128; REPORT.md says why a larger one
+does not help). Each loop is `train()` itself, one epoch from the same fresh weights, on the first `--windows`
+training windows of a combined setup of the corpus, at the paper's window (n = 129, k = 9), the paper run's CVAE
+of that setup (32 units, its decoder depth unless `--layers` says another) and its hop, under bfloat16 autocast. The batches alternate (128, 256, 512, 128, ...) so that a busy machine slows them alike;
 the median of the repeats is reported, with each batch's ratio to the first. An epoch's time includes the
 validation pass (256 windows) and the checkpoint, as in a real run.
 
     .venv/bin/python bench/bench_cvae_batch.py --corpus data/paper                    # listener_AB
+    .venv/bin/python bench/bench_cvae_batch.py --corpus data/paper --layers 2 --profile 20   # REPORT.md's figures
     .venv/bin/python bench/bench_cvae_batch.py --corpus data/paper --setup speaker_AB
 """
 
@@ -36,6 +37,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--repeats", type=int, default=3, help="epochs of each batch; the median is reported")
     p.add_argument("--threads", type=int, default=2, help="torch.set_num_threads")
     p.add_argument("--profile", type=int, default=0, help="batches to profile after the timing (0: none)")
+    p.add_argument("--layers", type=int, default=None, help="decoder layers (default: the paper run's for the setup)")
     return p.parse_args(argv)
 
 
@@ -71,11 +73,12 @@ def main(argv=None) -> None:
     torch.set_num_threads(args.threads)
     pc = PaperConfig()
     wcfg = WindowConfig(n_steps=pc.n_steps, span_k=pc.span_k, hop=pc.train_hop)
-    mcfg = CVAEConfig(n_latent=pc.n_latent, n_hidden=pc.n_hidden, n_layers=pc.n_layers,
+    layers = pc.layers_of("cvae", args.setup) if args.layers is None else args.layers
+    mcfg = CVAEConfig(n_latent=pc.n_latent, n_hidden=pc.n_hidden, n_layers=layers,
                       n_encoder_hidden=pc.n_encoder_hidden, span_k=pc.span_k)
     tr, va = windows(args.corpus, wcfg, args.windows, args.setup)
     print(f"{args.setup}: {len(tr)} training windows of n {pc.n_steps} per epoch; CVAE {pc.n_hidden} units, "
-          f"bfloat16, {args.threads} threads", flush=True)
+          f"a {layers}-layer decoder, bfloat16, {args.threads} threads", flush=True)
     model, loss = lambda: CVAE(mcfg), make_loss(pc.beta)  # a fresh CVAE for each epoch timed
     epoch_seconds(tr, va, model, loss, args.batches[0], "bf16")  # warm up the kernels once, untimed
     times = {b: [] for b in args.batches}

@@ -37,6 +37,7 @@ from headpose_lib.evaluation import recombination, sampling
 from headpose_lib.features.store import ensure_features
 from headpose_lib.models.registry import SETUPS, setup_utterances
 from headpose_lib.models.windows import WindowConfig, predict_utterance
+from headpose_lib.synthetic import truth
 from headpose_lib.training.cache import load_model
 
 OUT = REPO_ROOT / "results" / "blstm_diagnosis"
@@ -53,7 +54,7 @@ def diagnose(root, prepared, store, split, setup: str, hops: list[int], k_alt: i
         alts = paper_eval.alternatives(corpus, prepared, test, g, k_alt)
         mean = stats.table1({g: [a.mean(0) for a in alts]})[g]  # the conditional mean's Table cells
         true = [prepared.track(u, role) for u in test]
-        floor = sum(((a.mean(0) - t) ** 2).sum() * k_alt / (k_alt + 1) for a, t in zip(alts, true))  # as score_model
+        floor = truth.floor_mse(true, alts).mean()  # per frame and axis, as results/paper/ estimates it
         for hop in [*hops, "whole"]:
             preds = [recombination.whole_predict(model, store.utterance(u), w) if hop == "whole" else
                      predict_utterance(model, store.utterance(u), w, hop)[0] for u in test]  # (T, 3) each
@@ -61,7 +62,8 @@ def diagnose(root, prepared, store, split, setup: str, hops: list[int], k_alt: i
             ratio = np.array([table["delta1"], table["delta2"]]) / np.array([mean["delta1"], mean["delta2"]])  # (2, 3)
             row = {"setup": setup, "group": g, "hop": hop, "n_test": len(test), "ratio": ratio.round(3).tolist(),
                    "cells_within": sampling.cells_within(ratio),
-                   "mse_over_floor": round(float(sum(((p - t) ** 2).sum() for p, t in zip(preds, true)) / floor), 3)}
+                   "mse_over_floor": round(float(np.mean(np.concatenate([(p - t) ** 2 for p, t in zip(preds, true)]))
+                                                 / floor), 3)}
             if hop == w.n_steps:
                 seams = [recombination.seam_peaks(p, w, hop) for p in preds]
                 row["max_delta2_at_seam"] = np.mean([s[0] for s in seams], 0).round(3).tolist()  # (3,)

@@ -287,42 +287,41 @@ def figure_mse(res: dict, path: Path) -> Path | None:
 
 WHY = """Why these sizes. The paper fixes the window (n = 129, k = 9), the prior (45 frames), the latent (3) and the
 protocol (RMSprop, patience 5, learning rate divided by 10 down to 1e-5, no epoch cap), not the width, the training
-hop or the batch. On two CPU cores the protocol's 20-40 epochs must fit 40 minutes a model, which bounds one
-epoch to about a minute. `bench/bench_training.py` measured train() at n = 129, k = 9 on this machine at 50k
-frames/s with 128 units, 80k with 64 and 184k with 32 (bfloat16, batch 128; 2.0x, 1.4x and 1.4x today's float32
-batch of 32). A single-actor epoch at hop 8 is about 46k windows of 129 frames, 5.9M frames: 2 minutes at 128
-units, 74 s at 64 and 32 s at 32, and the combined setups and the CVAE cost twice that and more. So: 32 units
-per direction, a hop of 12 frames (about 31k windows a single-actor epoch and 62k a combined one, just under
-the paper's 7e4-3e5), batches of 128 under bfloat16 autocast. `bench/bench_autocast.py` (notebook 05's BLSTM at
-CI size, three seeds, each run's best weights scored in float32) finds the precision harmless: bfloat16 moves
-the validation loss by +0.0002 against a seed sd of 0.014. The batch is not free under a cap: batch 128 in the
-same 8 epochs, a quarter of the updates, costs +0.017, about one seed sd. The paper-scale runs have no epoch cap
-and go on until the protocol ends, and there smaller batches did no better on the one model measured:
-`bench/bench_speaker_width.py --hidden 64 --batch 32 --setups speaker_A` trains the speaker_A BLSTM with
-batches of 32 (19 epochs), and it ends at a best validation loss of 0.4306 and a test MSE of 1.16 times the
-floor, against 0.4283 and 1.16 with 128 (the table). The training time of every model is in the table, and
-the claims say which exceed 40 minutes. Nor does a larger batch bring the paper's CVAEs within it:
-`bench/bench_cvae_batch.py --corpus data/paper --profile 20` finds batch 256 1.18 and 1.21 times as many
-training windows a second as 128 in two runs (512: 0.80 and 1.07), and three quarters of a training step in the
-LSTM kernels themselves (the oneDNN RNN layers: 51% backward, 25% forward), but the batch of 256 halves the
-updates of an epoch. Trained so at this scale (`headpose paper --only
-cvae/listener_AB` at commit 8ee4bb0, since reverted), the listener CVAE left its first lr phase after 31 epochs
-at a best validation loss of 92.1 (78.5 after 39 with 128), and after 66 epochs and 35.7 minutes it was still in
-the second, at 81.8 against 74.3 at the end of the 128 run: it would have fitted worse and still exceeded 40
-minutes, so it was stopped there. A shallower decoder fits the budget, and keeps the listener's result but
-not the speaker's. The paper says only that the CVAE's encoder and decoder are BLSTMs (section 4.3), and a
-decoder layer is about a third of a training step. `bench/bench_cvae_depth.py --layers 1` trains the paper's
-CVAEs with a 1-layer decoder, as deep as their encoder, and everything else as here: cvae/listener_AB then took
-57 epochs in 26.0 minutes and cvae/speaker_AB 60 in 27.2, against 45.0 and 35.7 minutes with two layers. The
-listener's test figures stay: one sample at 2.21 times the floor against 2.20 with two layers, the mean of 16
-samples at 1.32 against 1.35, spread 0.92 of the true against 0.94. The speaker's do not: its best validation
-loss is a little lower (67.20 against 67.92), but sampled from the prior, as Table 4 is, one sample lands at
-3.36 times the floor against 2.28, the mean of 16 at 1.96 against 1.41, with a spread of 1.22 of the true
-against 0.95. So each CVAE has the depth that keeps its result within 40 minutes, as the speaker BLSTMs have
-their own width: the listener's decoder 1 layer (`listener_cvae_layers`; the table's model is the bench's,
-which `make paper` found in the checkpoint cache), the speaker's 2 (`n_layers`). The causal models of notebook 09
-(our addition) use the same window, hop, batch and protocol, with 64 units in their one direction: as many as
-the BLSTM's two directions together.
+hop or the batch. On two CPU cores the protocol's 20-40 epochs must fit 40 minutes a model, which bounds one epoch
+to about a minute. `bench/bench_training.py` measured train() at n = 129, k = 9 on this machine at 50k frames/s
+with 128 units, 80k with 64 and 184k with 32 (bfloat16, batch 128; 2.0x, 1.4x and 1.4x today's float32 batch of
+32). A single-actor epoch at hop 8 is about 46k windows of 129 frames, 5.9M frames: 2 minutes at 128 units, 74 s at
+64 and 32 s at 32, and the combined setups and the CVAE cost twice that and more. So: 32 units per direction, a hop
+of 12 frames (about 31k windows a single-actor epoch and 62k a combined one, just under the paper's 7e4-3e5),
+batches of 128 under bfloat16 autocast. `bench/bench_autocast.py` (notebook 05's BLSTM at CI size, three seeds,
+each run's best weights scored in float32) finds the precision harmless: bfloat16 moves the validation loss by
++0.0002 against a seed sd of 0.014. The batch is not free under a cap: batch 128 in the same 8 epochs, a quarter of
+the updates, costs +0.017, about one seed sd. The paper-scale runs have no epoch cap and go on until the protocol
+ends, and there smaller batches did no better on the one model measured: `bench/bench_speaker_width.py --hidden 64
+--batch 32 --setups speaker_A` trains the speaker_A BLSTM with batches of 32 (19 epochs), and it ends at a best
+validation loss of 0.4306 and a test MSE of 1.16 times the floor, against 0.4283 and 1.16 with 128 (the table). The
+training time of every model is in the table, and the claims say which exceed 40 minutes. Nor does a larger batch
+bring the paper's CVAEs within it: `bench/bench_cvae_batch.py --corpus data/paper --layers 2 --profile 20` (the
+2-layer decoder both CVAEs then had) finds batch 256 1.18 and 1.21 times as many training windows a second as 128
+in two runs (512: 0.80 and 1.07), and three quarters of a training step in the LSTM kernels themselves (the oneDNN
+RNN layers: 51% backward, 25% forward), but the batch of 256 halves the updates of an epoch. Trained so at this
+scale (`headpose paper --only cvae/listener_AB` at commit 8ee4bb0, since reverted), the listener CVAE left its
+first lr phase after 31 epochs at a best validation loss of 92.1 (78.5 after 39 with 128), and after 66 epochs and
+35.7 minutes it was still in the second, at 81.8 against 74.3 at the end of the 128 run: it would have fitted worse
+and still exceeded 40 minutes, so it was stopped there. A shallower decoder fits the budget, and keeps the
+listener's result but not the speaker's. The paper says only that the CVAE's encoder and decoder are BLSTMs
+(section 4.3), and a decoder layer is about a third of a training step. `bench/bench_cvae_depth.py --layers 1`
+trains the paper's CVAEs with a 1-layer decoder, as deep as their encoder, and everything else as here:
+cvae/listener_AB then took 57 epochs in 26.0 minutes and cvae/speaker_AB 60 in 27.2, against 45.0 and 35.7 minutes
+with two layers. The listener's test figures stay: one sample at 2.21 times the floor against 2.20 with two layers,
+the mean of 16 samples at 1.32 against 1.35, spread 0.92 of the true against 0.94. The speaker's do not: its best
+validation loss is a little lower (67.20 against 67.92), but sampled from the prior, as Table 4 is, one sample
+lands at 3.36 times the floor against 2.28, the mean of 16 at 1.96 against 1.41, with a spread of 1.22 of the true
+against 0.95. So each CVAE has the depth that keeps its result within 40 minutes, as the speaker BLSTMs have their
+own width: the listener's decoder 1 layer (`listener_cvae_layers`; the table's model is the bench's, which `make
+paper` found in the checkpoint cache), the speaker's 2 (`n_layers`). The causal models of notebook 09 (our
+addition) use the same window, hop, batch and protocol, with 64 units in their one direction: as many as the
+BLSTM's two directions together.
 
 The speaker BLSTMs of Table 2 (speaker_A, speaker_B, speaker_AB) have 64 units per direction. At 32 they stayed
 at 1.20, 1.13 and 1.15 times the best achievable error, while the causal speaker models with 64 units in one
