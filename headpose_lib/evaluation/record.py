@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from headpose_lib.corpus import stats
-from headpose_lib.evaluation import sampling
+from headpose_lib.evaluation import metrics, sampling
 from headpose_lib.training.fingerprint import code_fingerprint, family_code, same_training
 
 TABLES = {"blstm": ("table2_blstm", "Table 2 (BLSTM)"), "prior_motion": ("table3_prior_motion", "Table 3 (prior motion)"),
@@ -244,22 +244,45 @@ def lookahead_curve(res: dict) -> dict:
                "over_floor": t.get("over_floor"), "epochs": e["epochs"], "train_seconds": e["train_seconds"]}
         if b and "mse" in b["test"]:
             row["over_blstm"] = t["mse"] / b["test"]["mse"]
+            row["over_blstm_ci"] = paired_ratio_ci(t, b["test"])
         out.setdefault(e["setup"], {})[str(int(e["family"][len("causal_L"):]))] = row
     return out
+
+
+def paired_ratio_ci(num: dict, den: dict, n_boot: int = 1000) -> list[float] | None:
+    """95% interval of one model's test MSE over another's, their shared test utterances drawn together (None
+    where either was scored without its per-utterance errors)."""
+    a, b = num.get("per_utterance"), den.get("per_utterance")
+    if not a or not b:
+        return None
+    at, bt = dict(zip(a["ids"], a["sq"])), dict(zip(b["ids"], b["sq"]))
+    shared = [u for u in a["ids"] if u in bt]
+    if len(shared) < 2:
+        return None
+    return metrics.bootstrap_ratio([at[u] for u in shared], [bt[u] for u in shared], n_boot)
 
 
 def lookahead_text(curve: dict) -> str:
     """The look-ahead curve as a plain-text table: test MSE over the mean pose, the floor and the offline BLSTM."""
     if not curve:
         return "no paper-scale causal models yet: `make paper` trains them"
-    lines = [f"{'setup':<12} {'L':>3} {'ms':>4} {'test MSE [95%]':>22} {'/ mean pose':>12} {'/ floor':>8} {'/ BLSTM':>8}"]
+    lines = [f"{'setup':<12} {'L':>3} {'ms':>4} {'test MSE [95%]':>22} {'/ mean pose':>12} {'/ floor':>8} "
+             f"{'/ BLSTM [95%, paired]':>22}"]
     for setup, by_l in curve.items():
         for L, r in sorted(by_l.items(), key=lambda kv: int(kv[0])):
-            fl, ob = r.get("over_floor"), r.get("over_blstm")
+            fl, ob = r.get("over_floor"), over_blstm_cell(r)
             lines.append(f"{setup:<12} {L:>3} {int(L) * 1001 / 60:>4.0f} {r['mse']:>9.3f} [{r['mse_ci'][0]:.3f}, "
                          f"{r['mse_ci'][1]:.3f}] {r['over_mean_pose']:>12.2f} {'-' if fl is None else f'{fl:.2f}':>8} "
-                         f"{'-' if ob is None else f'{ob:.2f}':>8}")
+                         f"{ob:>22}")
     return "\n".join(lines)
+
+
+def over_blstm_cell(row: dict) -> str:
+    """A causal model's test MSE over the offline BLSTM's, with its paired interval where it has one."""
+    ob, ci = row.get("over_blstm"), row.get("over_blstm_ci")
+    if ob is None:
+        return "-"
+    return f"{ob:.3f}" + (f" [{ci[0]:.3f}, {ci[1]:.3f}]" if ci else "")
 
 
 def is_older(entry: dict) -> bool:

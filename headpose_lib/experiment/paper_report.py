@@ -171,13 +171,12 @@ def live_table(curve: dict) -> list[str]:
     lines = ["## A live head: causal models by look-ahead (notebook 10)", "",
              "A unidirectional LSTM predicts each frame once it has read L frames (16.7 ms each) past it; the offline "
              "BLSTM reads the whole utterance.", "",
-             "| setup | L | test MSE [95%] | / floor | / offline BLSTM |", "|---|---|---|---|---|"]
+             "| setup | L | test MSE [95%] | / floor | / offline BLSTM [95%, paired] |", "|---|---|---|---|---|"]
     for setup, by_l in curve.items():
         for L, r in sorted(by_l.items(), key=lambda kv: int(kv[0])):
             fl = f"{r['over_floor']:.2f}" if r.get("over_floor") is not None else "-"
-            ob = f"{r['over_blstm']:.2f}" if r.get("over_blstm") is not None else "-"
             lines.append(f"| {setup} | {L} | {r['mse']:.3f} [{r['mse_ci'][0]:.3f}, {r['mse_ci'][1]:.3f}] | "
-                         f"{fl} | {ob} |")
+                         f"{fl} | {record.over_blstm_cell(r)} |")
     return lines + [""]
 
 

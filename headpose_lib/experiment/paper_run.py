@@ -28,6 +28,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from headpose_lib.core import results
 from headpose_lib.core.atomic import write_text
@@ -84,7 +85,9 @@ class PaperConfig:
     n_encoder_hidden: int = 32    # CVAE encoder units
     beta: float = 1.0             # KL weight
     batch_size: int = 128         # windows per batch
-    autocast: str | None = "bf16"  # bfloat16 forward on the CPU's matrix units (bench/bench_training.py)
+    # float32 throughout: a run resumed over many sessions must train each model the same way on every machine,
+    # and bfloat16 autocast ("bf16", bench/bench_autocast.py) needs a CPU with bfloat16 support (AMX or AVX512-BF16)
+    autocast: str | None = None
     patience: int = 5             # section 5
     max_epochs: int | None = None  # None: the protocol runs to its end (section 5); a cap only for tests
     seed: int = 0
@@ -274,8 +277,19 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
     device: cpu, cuda or cuda:N (None: `distributed.on_device`'s, else cuda if present); it enters no run key.
     Under torchrun every rank trains each model with the others; rank 0 alone ships, scores and records them.
     """
-    with distributed.on_device(distributed.check_device(device) or distributed.default_device()):
+    dev = distributed.check_device(device) or distributed.default_device()
+    check_precision(cfg, dev)
+    with distributed.on_device(dev):
         return _run(corpus, out, cfg, only, evaluate, progress, on_model, live)
+
+
+def check_precision(cfg: PaperConfig, device) -> None:
+    """Refuse, before anything is made, bfloat16 autocast on a CPU whose oneDNN has no bfloat16 kernels (its LSTM
+    would fail at the first batch with 'could not create a primitive descriptor')."""
+    kind = torch.device(device).type if device else ("cuda" if torch.cuda.is_available() else "cpu")
+    if cfg.autocast == "bf16" and kind == "cpu" and not torch.ops.mkldnn._is_mkldnn_bf16_supported():
+        raise HeadposeError(None, "autocast 'bf16': this CPU has no bfloat16 support (AMX or AVX512-BF16) for "
+                                  "torch's LSTM; train in float32 (autocast None)")
 
 
 def _run(corpus, out: Path, cfg: PaperConfig, only, evaluate: bool, progress: bool, on_model, live: bool) -> dict:
@@ -380,6 +394,8 @@ def add_paper_parser(subparsers) -> None:
     p.add_argument("--commit", action="store_true", help="git commit results/paper after each model lands")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--no-live", action="store_true", help="not notebook 10's causal models")
+    p.add_argument("--status", action="store_true",
+                   help="say which models have landed and still count, and the look-ahead curve so far; nothing is made")
     p.add_argument("--report-only", action="store_true",
                    help="write REPORT.md and its figures again from results.json, training and scoring nothing")
     p.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda if present, else cpu); under torchrun, "
@@ -396,6 +412,10 @@ def _commit_results(out: Path, message: str) -> None:
 
 def _paper(args) -> None:
     """headpose paper, on one process or on each of the processes torchrun starts (training/distributed.py)"""
+    if args.status:
+        from headpose_lib.experiment.paper_status import status_text
+        print(status_text(args.out))
+        return
     with distributed.session(args.device) as (rank, _):
         if rank == 0 or not args.report_only:
             _paper_process(args, lead=rank == 0)

@@ -86,7 +86,7 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
     out = {"groups": {}}
     sq = {"model": [], "mean pose": [], "floor": [], "mean of samples": [], "blind floor": []}
     parts = {p: {"model": [], "floor": [], "blind floor": []} for p in ("first window", "after it")}  # error per part
-    frames = []
+    frames, ids = [], []
     for g in groups_of(setup):
         test = [u for u in setup_utterances(split.of("test"), g) if prepared.usable(u, role)]
         if not test:
@@ -101,7 +101,7 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
         blind = parity_blind(corpus, prepared, test, g, cfg.n_alternatives) if alts and role == "speaker" else None
         k = cfg.n_alternatives
         first = len(frames)
-        for p, t, i in zip(preds, true, range(len(test))):
+        for p, t, u, i in zip(preds, true, test, range(len(test))):
             err = (p[0] - t) ** 2  # (T, 3)
             sq["model"].append(err.sum())
             if len(p) > 1:  # a CVAE's samples: their mean is its prediction under MSE
@@ -119,6 +119,7 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
                     parts[part]["blind floor"].append(truth.error_to_mean(t[rows], blind[i][:, rows]).sum()
                                                       if len(t[rows]) else 0.0)
             frames.append(t.size)
+            ids.append(u.utt_id)
         n_g = sum(frames[first:])
         out["groups"][g] = {"n_test": len(test), "table": stats.table1({g: [p[0] for p in preds]})[g],
                             "mse": float(sum(sq["model"][first:]) / n_g),
@@ -142,6 +143,9 @@ def score_model(root, prepared, store, split, family: str, setup: str, path, cfg
     out["mse"] = float(m.sum() / n.sum())
     out["mse_ci"] = metrics.bootstrap_ratio(m, n, cfg.n_boot)
     out["mean_pose_mse"] = float(mp.sum() / n.sum())
+    # each test utterance's summed squared error and its values (frames x 3), so that two models scored on the
+    # same utterances compare with a paired interval (`record.lookahead_curve`)
+    out["per_utterance"] = {"ids": ids, "sq": [round(float(v), 6) for v in m], "values": [int(v) for v in n]}
     out["over_mean_pose"] = float(m.sum() / mp.sum())
     out["over_mean_pose_ci"] = metrics.bootstrap_ratio(m, mp, cfg.n_boot)
     if sq["floor"]:

@@ -1,5 +1,7 @@
 """Reading the paper-scale record: the budget claims, the look-ahead curve and the notebooks' summaries."""
 
+import numpy as np
+
 from headpose_lib.evaluation import record
 from headpose_lib.training.fingerprint import CODE, code_fingerprint
 
@@ -44,6 +46,30 @@ def test_the_lookahead_curve_reads_the_causal_models_beside_the_blstm():
     text = record.lookahead_text(curve).splitlines()
     assert [line.split()[1] for line in text[1:]] == ["0", "6"]  # by look-ahead
     assert "no paper-scale causal models" in record.lookahead_text({})
+
+
+def test_the_lookahead_ratio_has_a_paired_interval_on_the_shared_test_utterances():
+    rng = np.random.default_rng(0)
+    base = rng.uniform(50, 150, 40)  # per-utterance summed squared errors of the BLSTM, widely spread
+    res = {"models": {"blstm/speaker_A": scored("blstm", "speaker_A", 0.5, ""),
+                      "causal_L0/speaker_A": scored("causal_L0", "speaker_A", 0.55, ""),
+                      "causal_L6/speaker_A": scored("causal_L6", "speaker_A", 0.55, "")}}
+    ids = [f"u{i}" for i in range(40)]
+    res["models"]["blstm/speaker_A"]["test"]["per_utterance"] = {"ids": ids, "sq": list(base), "values": [300] * 40}
+    # L = 0: 10% above the BLSTM on every utterance, listed in another order and with one utterance the BLSTM lacks
+    order = ids[::-1] + ["extra"]
+    res["models"]["causal_L0/speaker_A"]["test"]["per_utterance"] = {
+        "ids": order, "sq": [1.1 * base[int(u[1:])] for u in ids[::-1]] + [1e6], "values": [300] * 41}
+    curve = record.lookahead_curve(res)["speaker_A"]
+    lo, hi = curve["0"]["over_blstm_ci"]
+    assert abs(lo - 1.1) < 1e-9 and abs(hi - 1.1) < 1e-9  # paired: the spread of the utterances cancels
+    unpaired = [1.1 * rng.permutation(base)[i] for i in range(40)]  # the same values on other utterances
+    res["models"]["causal_L0/speaker_A"]["test"]["per_utterance"] = {"ids": ids, "sq": unpaired, "values": [300] * 40}
+    lo, hi = record.lookahead_curve(res)["speaker_A"]["0"]["over_blstm_ci"]
+    assert hi - lo > 0.1  # not matched utterance by utterance: a wide interval
+    assert curve["6"]["over_blstm_ci"] is None  # scored without per-utterance errors: no interval, and the text says so
+    text = record.lookahead_text({"speaker_A": curve})
+    assert "[1.100, 1.100]" in text and text.splitlines()[2].rstrip().endswith("1.100")
 
 
 def _table(scale):

@@ -65,6 +65,9 @@ def test_the_numbers_are_the_shipped_models(toy_run):
     for e in scored:
         t = e["test"]
         assert t["mse_ci"][0] <= t["mse"] <= t["mse_ci"][1]
+        per = t["per_utterance"]  # what a paired comparison of two models on these utterances needs
+        assert len(per["ids"]) == len(set(per["ids"])) == len(per["sq"]) == len(per["values"])
+        assert sum(per["sq"]) / sum(per["values"]) == pytest.approx(t["mse"], rel=1e-5)
         assert t["over_mean_pose"] == pytest.approx(t["mse"] / t["mean_pose_mse"])
         assert t["over_floor"] == pytest.approx(t["mse"] / t["floor_mse"]) and t["floor_mse"] > 0
         parts = [v["over_floor"] for v in t["over_floor_by_part"].values()]  # first window, after it
@@ -117,6 +120,8 @@ def test_the_evaluation_and_report_are_written(toy_run):
         for L, r in by_l.items():
             t, b = res["models"][f"causal_L{L}/{setup}"]["test"], res["models"][f"blstm/{setup}"]["test"]
             assert r["over_blstm"] == pytest.approx(t["mse"] / b["mse"]) and r["mse"] == t["mse"]
+            lo, hi = r["over_blstm_ci"]  # paired on the setup's test utterances, which both models scored
+            assert lo <= hi and set(t["per_utterance"]["ids"]) == set(b["per_utterance"]["ids"])
     assert "## A live head: causal models by look-ahead" in report
 
 

@@ -1,0 +1,69 @@
+"""`headpose paper --status`: where a paper-scale run stands, read from its results.json alone.
+
+A run of every model takes many hours, and it is resumed model by model; this says, without loading the
+corpus or training anything, which models have landed and still count (their settings, the corpus the record
+names, and training code that trains as this checkout's does), how long they trained, how each scores on the
+test split, and the look-ahead curve as far as its causal models have landed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from headpose_lib.core.paths import relative
+from headpose_lib.evaluation import record
+from headpose_lib.experiment import paper_run
+from headpose_lib.training.fingerprint import code_fingerprint, family_code
+
+
+def state(entry: dict | None, cfg: paper_run.PaperConfig, corpus_fp: str | None, path: Path) -> str:
+    """One model's state: current, or why `headpose paper` would train it (again)."""
+    if not entry:
+        return "not yet"
+    if not path.is_file():
+        return "checkpoint missing"
+    if entry.get("settings") != cfg.training_settings(entry["family"], entry["setup"]):
+        return "other settings"
+    if entry.get("corpus_fingerprint") != corpus_fp:
+        return "other corpus"
+    if not paper_run.is_current(entry, cfg, corpus_fp, code_fingerprint(family_code(entry["family"])), path):
+        return "older training code"
+    return "current"
+
+
+def _score(entry: dict | None) -> str:
+    """A landed model's test MSE over the mean pose and over the floor."""
+    t = (entry or {}).get("test", {})
+    if "mse" not in t:
+        return "-"
+    fl = f", / floor {t['over_floor']:.3f}" if t.get("over_floor") is not None else ""
+    return f"/ mean pose {t['over_mean_pose']:.3f}{fl}"
+
+
+def status_text(out: Path, cfg: paper_run.PaperConfig = paper_run.PaperConfig()) -> str:
+    """The run's state as plain text: a line per model, the totals, the evaluation and the look-ahead so far."""
+    res = paper_run.load_results(out)
+    corpus = res.get("corpus", {})
+    fp = corpus.get("fingerprint")
+    lines = [f"{relative(out / 'results.json')}: corpus {corpus.get('path', '(none yet)')}"
+             + (f" (fingerprint {fp})" if fp else ""), "",
+             f"{'model':<26} {'state':<20} {'epochs':>6} {'minutes':>8}  test MSE"]
+    n_current, seconds = 0, 0.0
+    for family, setup in paper_run.MODELS + paper_run.OURS + paper_run.LIVE:
+        e = res["models"].get(f"{family}/{setup}")
+        s = state(e, cfg, fp, paper_run.model_path(out, family, setup))
+        if s == "current":
+            n_current += 1
+            seconds += e["train_seconds"]
+        epochs, minutes = (str(e["epochs"]), f"{e['train_seconds'] / 60:.1f}") if e else ("-", "-")
+        lines.append(f"{family + '/' + setup:<26} {s:<20} {epochs:>6} {minutes:>8}  {_score(e)}")
+    total = len(paper_run.MODELS + paper_run.OURS + paper_run.LIVE)
+    paper_left = [f"{f}/{s}" for f, s in paper_run.MODELS
+                  if state(res["models"].get(f"{f}/{s}"), cfg, fp, paper_run.model_path(out, f, s)) != "current"]
+    lines += ["", f"{n_current} of {total} models current, trained for {seconds / 3600:.2f} h in all",
+              f"evaluation and REPORT.md: written at commit {res['evaluated_at_commit']}" if "evaluation" in res
+              else f"evaluation and REPORT.md: not yet ({len(paper_left)} of the paper's {len(paper_run.MODELS)} "
+                   "models to go)",
+              "", "the look-ahead curve so far (each causal model beside the offline BLSTM of its setup):",
+              record.lookahead_text(record.lookahead_curve(res))]
+    return "\n".join(lines)
