@@ -10,8 +10,8 @@ sessions) into a scratch folder and measures:
   each in its own subprocess of `bench/bench_window_memory.py --epoch` (the growth of peak resident memory);
   a stacked build whose peak, on the line through the smaller scales' peaks, would leave under --memory-margin
   of the memory available is not run, and that line's value is given, marked as estimated;
-- the epoch time of the paper-scale speaker BLSTM (64 units, 2 layers, batch 128, bfloat16 autocast as the
-  paper run trains it) on lazy windows, by `protocol.train` in a fresh subprocess, on 1 process of 2 threads,
+- the epoch time of the paper-scale speaker BLSTM (64 units, 2 layers, batch 128, bfloat16 autocast, which
+  needs a CPU with AMX or AVX512-BF16) on lazy windows, by `protocol.train` in a fresh subprocess, on 1 process of 2 threads,
   on 1 process of 1 thread and on 2 processes of 1 thread each (`distributed.spawn`, gloo): the mean seconds of
   --timed batches after --warmup (on one process, fewer where they pass --max-timed-s), times the batches of an
   epoch, plus the validation's seconds per batch times its batches. On lazy windows the cost of a batch does not

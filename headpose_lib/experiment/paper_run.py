@@ -283,11 +283,16 @@ def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only
         return _run(corpus, out, cfg, only, evaluate, progress, on_model, live)
 
 
+def cpu_has_bf16() -> bool:
+    """Whether torch's oneDNN has bfloat16 kernels on this CPU (AMX or AVX512-BF16)."""
+    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+
+
 def check_precision(cfg: PaperConfig, device) -> None:
     """Refuse, before anything is made, bfloat16 autocast on a CPU whose oneDNN has no bfloat16 kernels (its LSTM
     would fail at the first batch with 'could not create a primitive descriptor')."""
     kind = torch.device(device).type if device else ("cuda" if torch.cuda.is_available() else "cpu")
-    if cfg.autocast == "bf16" and kind == "cpu" and not torch.ops.mkldnn._is_mkldnn_bf16_supported():
+    if cfg.autocast == "bf16" and kind == "cpu" and not cpu_has_bf16():
         raise HeadposeError(None, "autocast 'bf16': this CPU has no bfloat16 support (AMX or AVX512-BF16) for "
                                   "torch's LSTM; train in float32 (autocast None)")
 

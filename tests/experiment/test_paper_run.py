@@ -316,3 +316,43 @@ def test_two_processes_train_a_paper_model_that_rank_0_ships(tiny_corpus, tmp_pa
     one = paper.run(corpus, tmp_path / "one", TOY, only=["blstm/speaker_A"], evaluate=False, progress=False)
     assert one["models"]["blstm/speaker_A"]["run_folder"] == entry["run_folder"]  # the same run: loaded, not trained
     assert (tmp_path / "two" / entry["checkpoint"]).is_file()
+
+
+def test_bfloat16_on_a_cpu_without_it_is_refused_before_anything_is_made(tmp_path, monkeypatch):
+    bf16 = paper.PaperConfig(**{**TOY.__dict__, "autocast": "bf16"})
+    monkeypatch.setattr(paper, "cpu_has_bf16", lambda: False)
+    with pytest.raises(HeadposeError, match="autocast 'bf16': this CPU has no bfloat16 support"):
+        paper.run(tmp_path / "corpus", tmp_path / "out", bf16, device="cpu", progress=False)
+    assert not (tmp_path / "corpus").exists() and not (tmp_path / "out").exists()
+    paper.check_precision(TOY, "cpu")  # float32 runs anywhere
+    monkeypatch.setattr(paper, "cpu_has_bf16", lambda: True)
+    paper.check_precision(bf16, "cpu")  # a CPU with bfloat16 kernels
+    assert paper.PaperConfig().autocast is None  # the run's default: float32 on every machine
+
+
+def test_the_status_says_which_models_count_and_why_the_others_do_not(toy_run, tmp_path, capsys):
+    from headpose_lib.experiment.paper_status import status_text
+    _, out, res = toy_run
+    n = len(paper.MODELS + paper.OURS + paper.LIVE)
+    text = status_text(out, TOY)
+    assert f"{n} of {n} models current" in text and "evaluation and REPORT.md: written at commit" in text
+    assert "speaker_A      0    0" in text  # the look-ahead curve, as notebook 10 prints it
+    copy = tmp_path / "results"
+    shutil.copytree(out, copy)
+    rec = json.loads((copy / "results.json").read_text())
+    rec["models"]["blstm/speaker_B"]["code_fingerprint"] = "0" * 16
+    rec["models"]["blstm/listener_B"]["corpus_fingerprint"] = "another corpus"
+    del rec["models"]["cvae/speaker_AB"], rec["evaluation"]
+    (copy / "results.json").write_text(json.dumps(rec))
+    (copy / rec["models"]["blstm/listener_AB"]["checkpoint"]).unlink()
+    lines = {line.split()[0]: line for line in status_text(copy, TOY).splitlines() if line.split()}
+    assert "older training code" in lines["blstm/speaker_B"] and "other corpus" in lines["blstm/listener_B"]
+    assert "not yet" in lines["cvae/speaker_AB"] and "checkpoint missing" in lines["blstm/listener_AB"]
+    assert "current" in lines["blstm/speaker_A"] and "/ floor" in lines["blstm/speaker_A"]
+    assert f"{n - 4} of {n} models current" in status_text(copy, TOY)
+    assert "not yet (4 of the paper's 11 models to go)" in status_text(copy, TOY)
+    assert "other settings" in status_text(copy).splitlines()[3]  # the toy sizes are not the paper's
+    assert main(["paper", "--status", "--out", str(tmp_path / "none")]) in (None, 0)
+    said = capsys.readouterr().out
+    assert f"0 of {n} models current" in said and "no paper-scale causal models yet" in said
+    assert not (tmp_path / "none").exists()  # nothing is made
