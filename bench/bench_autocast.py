@@ -4,7 +4,8 @@ Notebook 05's speaker_A BLSTM at the CI sizes (`core.sizes.CI`: n = 64, k = 9, 3
 epochs) is trained from scratch with several seeds in each setting: float32 with batch 32, bf16 autocast with the same batch, and
 bf16 with a larger batch (the same windows per epoch, fewer updates). It prints each run's best validation loss and wall time, the mean and
 spread over seeds of each setting, and whether each mean differs from float32's by less than the spread of the seeds.
-bf16 at batch 32 isolates the precision; bf16 at the larger batch is what `make paper` uses. Each run's best
+bf16 at batch 32 isolates the precision; bf16 at the larger batch is what `results/paper/` was trained with (a CPU with AMX
+or AVX512-BF16 runs it; `make paper` trains in float32 at the larger batch). Each run's best
 weights are scored again in float32 as well, so that every setting is judged by the same arithmetic.
 
 `--model speech_prior` does the same for our CVAE's speech prior (notebook 09): fitted, with notebook 09's

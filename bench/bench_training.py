@@ -3,7 +3,7 @@
 Both loops are `train()` itself, one epoch each, on the same real training windows of the corpus (the paper's
 window n = 129, span k = 9, and a 2-layer BLSTM of 128 units per direction by default). "float32" is float32
 with batch 32, the notebooks' setting; "fast" is bfloat16 autocast on the CPU's matrix units with a larger
-batch, which `configs/paper.yaml` and `make paper` use. The loops alternate (float32, fast, float32, ...) so a
+batch (it needs a CPU with AMX or AVX512-BF16; `make paper` trains in float32 at the larger batch). The loops alternate (float32, fast, float32, ...) so a
 busy machine slows them alike, and the median of the repeats is reported, with the ratio of the medians.
 A frame is one time step of one training window; the epoch time includes the validation pass and the
 checkpoint, as in a real run.
