@@ -250,7 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "memory); the same run and weights as without")
     tr.set_defaults(func=_train)
 
-    from headpose_lib.experiment.paper_run import add_paper_parser
+    from headpose_lib.app.paper import add_paper_parser
     add_paper_parser(sub)
 
     mo = sub.add_parser("models", help="list the trained checkpoints of a corpus")

@@ -48,22 +48,22 @@ def status_text(out: Path, cfg: paper_run.PaperConfig = paper_run.PaperConfig())
     lines = [f"{relative(out / 'results.json')}: corpus {corpus.get('path', '(none yet)')}"
              + (f" (fingerprint {fp})" if fp else ""), "",
              f"{'model':<26} {'state':<20} {'epochs':>6} {'minutes':>8}  test MSE"]
-    n_current, seconds = 0, 0.0
+    current, seconds = {}, 0.0
     for family, setup in paper_run.MODELS + paper_run.OURS + paper_run.LIVE:
         e = res["models"].get(f"{family}/{setup}")
         s = state(e, cfg, fp, paper_run.model_path(out, family, setup))
         if s == "current":
-            n_current += 1
+            current[f"{family}/{setup}"] = e
             seconds += e["train_seconds"]
         epochs, minutes = (str(e["epochs"]), f"{e['train_seconds'] / 60:.1f}") if e else ("-", "-")
         lines.append(f"{family + '/' + setup:<26} {s:<20} {epochs:>6} {minutes:>8}  {_score(e)}")
     total = len(paper_run.MODELS + paper_run.OURS + paper_run.LIVE)
     paper_left = [f"{f}/{s}" for f, s in paper_run.MODELS
                   if state(res["models"].get(f"{f}/{s}"), cfg, fp, paper_run.model_path(out, f, s)) != "current"]
-    lines += ["", f"{n_current} of {total} models current, trained for {seconds / 3600:.2f} h in all",
+    lines += ["", f"{len(current)} of {total} models current, trained for {seconds / 3600:.2f} h in all",
               f"evaluation and REPORT.md: written at commit {res['evaluated_at_commit']}" if "evaluation" in res
               else f"evaluation and REPORT.md: not yet ({len(paper_left)} of the paper's {len(paper_run.MODELS)} "
                    "models to go)",
-              "", "the look-ahead curve so far (each causal model beside the offline BLSTM of its setup):",
-              record.lookahead_text(record.lookahead_curve(res))]
+              "", "the look-ahead curve so far, of the current models (each causal one beside its setup's offline BLSTM):",
+              record.lookahead_text(record.lookahead_curve({"models": current}))]
     return "\n".join(lines)

@@ -351,6 +351,10 @@ def test_the_status_says_which_models_count_and_why_the_others_do_not(toy_run, t
     assert "current" in lines["blstm/speaker_A"] and "/ floor" in lines["blstm/speaker_A"]
     assert f"{n - 4} of {n} models current" in status_text(copy, TOY)
     assert "not yet (4 of the paper's 11 models to go)" in status_text(copy, TOY)
+    rec["models"]["blstm/speaker_A"]["code_fingerprint"] = "0" * 16  # the curve reads current models alone
+    (copy / "results.json").write_text(json.dumps(rec))
+    curve = status_text(copy, TOY).split("the look-ahead curve so far")[1]
+    assert "speaker_A      0" in curve and curve.split("speaker_A      0")[1].split("\n")[0].rstrip().endswith("-")
     assert "other settings" in status_text(copy).splitlines()[3]  # the toy sizes are not the paper's
     assert main(["paper", "--status", "--out", str(tmp_path / "none")]) in (None, 0)
     said = capsys.readouterr().out
