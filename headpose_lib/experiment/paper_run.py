@@ -257,11 +257,30 @@ def in_run_order(models: dict) -> dict:
     return dict(sorted(models.items(), key=lambda kv: order.get(kv[0], len(order))))
 
 
+def staleness(entry: dict | None, cfg: PaperConfig, corpus_fp: str | None, code_fp: str, path: Path) -> str | None:
+    """Why a model's recorded entry does not stand for the current settings, corpus and code (`same_training`),
+    or None where it does."""
+    if not entry:
+        return "not yet"
+    if not path.is_file():
+        return "checkpoint missing"
+    if entry.get("settings") != cfg.training_settings(entry.get("family"), entry.get("setup")):
+        return "other settings"
+    if entry.get("corpus_fingerprint") != corpus_fp:
+        return "other corpus"
+    if not same_training(entry.get("code_fingerprint"), code_fp):
+        return "older training code"
+    return None
+
+
 def is_current(entry: dict | None, cfg: PaperConfig, corpus_fp: str, code_fp: str, path: Path) -> bool:
-    """Whether a model's recorded entry still stands for the current settings, corpus and code (`same_training`)."""
-    return bool(entry) and path.is_file() and entry.get("settings") == cfg.training_settings(entry.get("family"),
-                                                                                             entry.get("setup")) \
-        and entry.get("corpus_fingerprint") == corpus_fp and same_training(entry.get("code_fingerprint"), code_fp)
+    """Whether a model's recorded entry still stands for the current settings, corpus and code."""
+    return staleness(entry, cfg, corpus_fp, code_fp, path) is None
+
+
+def code_fingerprints() -> dict:
+    """The fingerprint of each family's training code (files -> fingerprint), computed once for a whole record."""
+    return {files: code_fingerprint(files) for files in (CODE, LIVE_CODE, OURS_CODE, PRIOR_CODE)}
 
 
 def fingerprint_of(family: str, fps: dict) -> str:
@@ -304,7 +323,7 @@ def _run(corpus, out: Path, cfg: PaperConfig, only, evaluate: bool, progress: bo
     distributed.prepare_first(root)
     prepared, store, split = ensure_prepared(root), ensure_features(root), ensure_splits(root)
     corpus_fp = fingerprint(load_corpus(root))
-    fps = {files: code_fingerprint(files) for files in (CODE, LIVE_CODE, OURS_CODE, PRIOR_CODE)}
+    fps = code_fingerprints()
     res = load_results(out)
     res["corpus"] = {"path": relative(root), "fingerprint": corpus_fp, "splits": split.counts()}
     todo = [(f, s) for f, s in MODELS + OURS + (LIVE if live else []) if only is None or f"{f}/{s}" in only or s in only]

@@ -13,22 +13,6 @@ from pathlib import Path
 from headpose_lib.core.paths import relative
 from headpose_lib.evaluation import record
 from headpose_lib.experiment import paper_run
-from headpose_lib.training.fingerprint import code_fingerprint, family_code
-
-
-def state(entry: dict | None, cfg: paper_run.PaperConfig, corpus_fp: str | None, path: Path) -> str:
-    """One model's state: current, or why `headpose paper` would train it (again)."""
-    if not entry:
-        return "not yet"
-    if not path.is_file():
-        return "checkpoint missing"
-    if entry.get("settings") != cfg.training_settings(entry["family"], entry["setup"]):
-        return "other settings"
-    if entry.get("corpus_fingerprint") != corpus_fp:
-        return "other corpus"
-    if not paper_run.is_current(entry, cfg, corpus_fp, code_fingerprint(family_code(entry["family"])), path):
-        return "older training code"
-    return "current"
 
 
 def _score(entry: dict | None) -> str:
@@ -48,18 +32,17 @@ def status_text(out: Path, cfg: paper_run.PaperConfig = paper_run.PaperConfig())
     lines = [f"{relative(out / 'results.json')}: corpus {corpus.get('path', '(none yet)')}"
              + (f" (fingerprint {fp})" if fp else ""), "",
              f"{'model':<26} {'state':<20} {'epochs':>6} {'minutes':>8}  test MSE"]
-    current, seconds = {}, 0.0
+    fps, current, states = paper_run.code_fingerprints(), {}, {}
     for family, setup in paper_run.MODELS + paper_run.OURS + paper_run.LIVE:
-        e = res["models"].get(f"{family}/{setup}")
-        s = state(e, cfg, fp, paper_run.model_path(out, family, setup))
-        if s == "current":
-            current[f"{family}/{setup}"] = e
-            seconds += e["train_seconds"]
+        key, e = f"{family}/{setup}", res["models"].get(f"{family}/{setup}")
+        states[key] = paper_run.staleness(e, cfg, fp, paper_run.fingerprint_of(family, fps),
+                                          paper_run.model_path(out, family, setup)) or "current"
+        if states[key] == "current":
+            current[key] = e
         epochs, minutes = (str(e["epochs"]), f"{e['train_seconds'] / 60:.1f}") if e else ("-", "-")
-        lines.append(f"{family + '/' + setup:<26} {s:<20} {epochs:>6} {minutes:>8}  {_score(e)}")
-    total = len(paper_run.MODELS + paper_run.OURS + paper_run.LIVE)
-    paper_left = [f"{f}/{s}" for f, s in paper_run.MODELS
-                  if state(res["models"].get(f"{f}/{s}"), cfg, fp, paper_run.model_path(out, f, s)) != "current"]
+        lines.append(f"{key:<26} {states[key]:<20} {epochs:>6} {minutes:>8}  {_score(e)}")
+    total, seconds = len(states), sum(e["train_seconds"] for e in current.values())
+    paper_left = [f"{f}/{s}" for f, s in paper_run.MODELS if states[f"{f}/{s}"] != "current"]
     lines += ["", f"{len(current)} of {total} models current, trained for {seconds / 3600:.2f} h in all",
               f"evaluation and REPORT.md: written at commit {res['evaluated_at_commit']}" if "evaluation" in res
               else f"evaluation and REPORT.md: not yet ({len(paper_left)} of the paper's {len(paper_run.MODELS)} "
