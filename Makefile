@@ -76,9 +76,10 @@ unit: install
 nbval: install
 	$(PY) -m pytest --nbval --nbval-current-env notebooks -q
 
+# the unit tests run beside the notebooks, whose cells between trainings leave a core idle; each line of
+# output comes whole (--output-sync=line), and `make unit` or `make nbval` runs one of the two alone
 test: install
-	OMP_NUM_THREADS=1 $(PY) -m pytest tests -q -n 2
-	$(PY) -m pytest --nbval --nbval-current-env notebooks -q
+	$(MAKE) --no-print-directory -j 2 --output-sync=line unit nbval
 
 clean:
 	rm -rf build "$(HEADPOSE_CORPUS)/derived"

@@ -30,6 +30,9 @@ def add_paper_parser(subparsers) -> None:
                    help="say which models have landed and still count, and the look-ahead curve so far; nothing is made")
     p.add_argument("--report-only", action="store_true",
                    help="write REPORT.md and its figures again from results.json, training and scoring nothing")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="models trained at once on the CPU, each in its own process of one thread (default: 1, one "
+                        "model on every thread; bench/bench_paper_jobs.py measures the two ways)")
     p.add_argument("--device", help="cpu, cuda or cuda:N (default: cuda if present, else cpu); under torchrun, "
                                     "cuda puts rank r on cuda:r")
     p.set_defaults(func=_paper)
@@ -65,7 +68,8 @@ def _paper_process(args, lead: bool) -> None:
             _commit_results(args.out, "REPORT.md written again from results.json")
         print(f"{relative(args.out / 'REPORT.md')} written from {relative(args.out / 'results.json')}")
         return
-    res = run(args.corpus, args.out, only=args.only, progress=not args.quiet, on_model=hook, live=not args.no_live)
+    res = run(args.corpus, args.out, only=args.only, progress=not args.quiet, on_model=hook, live=not args.no_live,
+              jobs=args.jobs)
     if not lead:
         return
     if args.commit and "evaluation" in res:

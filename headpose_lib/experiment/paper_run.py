@@ -25,6 +25,7 @@ import json
 import subprocess
 import time
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +47,7 @@ from headpose_lib.models.cvae import CVAEConfig
 from headpose_lib.models.prior_motion import PriorMotionConfig
 from headpose_lib.models.registry import SETUPS
 from headpose_lib.models.windows import WindowConfig
-from headpose_lib.training import cache, distributed
+from headpose_lib.training import cache, distributed, parallel
 from headpose_lib.training.causal import ensure_causal
 from headpose_lib.training.checkpoint import load_checkpoint, write_checkpoint
 from headpose_lib.training.fingerprint import (CODE, LIVE_CODE, OURS_CODE, PRIOR_CODE, code_fingerprint, family_code,
@@ -290,16 +291,36 @@ def fingerprint_of(family: str, fps: dict) -> str:
 
 def run(corpus=None, out: Path = RESULTS, cfg: PaperConfig = PaperConfig(), only: list[str] | None = None,
         evaluate: bool = True, progress: bool = True, on_model=None, live: bool = True,
-        device: str | None = None) -> dict:
+        device: str | None = None, jobs: int = 1) -> dict:
     """Train every model not yet current, score each as it lands, then write the whole evaluation and report.
 
     device: cpu, cuda or cuda:N (None: `distributed.on_device`'s, else cuda if present); it enters no run key.
     Under torchrun every rank trains each model with the others; rank 0 alone ships, scores and records them.
+    jobs: models trained at once on the CPU, each in a worker process of one thread (`training.parallel.Ahead`); this
+    process still ships, scores and records them one by one, in the run's order.
     """
     dev = distributed.check_device(device) or distributed.default_device()
     check_precision(cfg, dev)
+    if jobs < 1 or (jobs > 1 and (device_kind(dev) != "cpu" or distributed.world()[1] > 1)):
+        raise HeadposeError(None, f"--jobs {jobs}: give 1 or more, and more than 1 only on the CPU of one process "
+                                  f"(here device {dev}, {distributed.world()[1]} ranks)")
     with distributed.on_device(dev):
-        return _run(corpus, out, cfg, only, evaluate, progress, on_model, live)
+        return _run(corpus, out, cfg, only, evaluate, progress, on_model, live, jobs)
+
+
+def needs(family: str, setup: str) -> tuple[str, str] | None:
+    """The model whose result a model's training reads: a speech prior its sequence CVAE's shipped weights, a
+    sequence CVAE the combined BLSTM's checkpoint folder (the listener's is Table 2's own)."""
+    return {"speech_prior": ("sequence_cvae", setup), "sequence_cvae": ("blstm", setup)}.get(family)
+
+
+def train_ahead(corpus: str, family: str, setup: str, cfg: PaperConfig, out: str, base_folder: str | None) -> None:
+    """One model trained into the checkpoint cache in a worker (`run(jobs=...)`); the run loads it from there.
+
+    base_folder: the run folder of the shipped sequence CVAE a speech prior is fitted to, as the run would pass it.
+    """
+    base = shipped_model(Path(out), "sequence_cvae", setup, base_folder) if base_folder else None
+    train_model(corpus, family, setup, cfg, False, base)
 
 
 def cpu_has_bf16() -> bool:
@@ -307,16 +328,21 @@ def cpu_has_bf16() -> bool:
     return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
 
 
+def device_kind(device) -> str:
+    """cpu or cuda: the kind of a device, or of the one a run picks where none is given."""
+    return torch.device(device).type if device else ("cuda" if torch.cuda.is_available() else "cpu")
+
+
 def check_precision(cfg: PaperConfig, device) -> None:
     """Refuse, before anything is made, bfloat16 autocast on a CPU whose oneDNN has no bfloat16 kernels (its LSTM
     would fail at the first batch with 'could not create a primitive descriptor')."""
-    kind = torch.device(device).type if device else ("cuda" if torch.cuda.is_available() else "cpu")
-    if cfg.autocast == "bf16" and kind == "cpu" and not cpu_has_bf16():
+    if cfg.autocast == "bf16" and device_kind(device) == "cpu" and not cpu_has_bf16():
         raise HeadposeError(None, "autocast 'bf16': this CPU has no bfloat16 support (AMX or AVX512-BF16) for "
                                   "torch's LSTM; train in float32 (autocast None)")
 
 
-def _run(corpus, out: Path, cfg: PaperConfig, only, evaluate: bool, progress: bool, on_model, live: bool) -> dict:
+def _run(corpus, out: Path, cfg: PaperConfig, only, evaluate: bool, progress: bool, on_model, live: bool,
+         jobs: int = 1) -> dict:
     """`run` on this process (one of torchrun's ranks, or the only one)."""
     lead = distributed.world()[0] == 0
     root = distributed.lead_only(ensure_paper_corpus, corpus or REPO_ROOT / "data" / "paper", cfg.seed)
@@ -333,48 +359,71 @@ def _run(corpus, out: Path, cfg: PaperConfig, only, evaluate: bool, progress: bo
                           model_path(out, family, setup))
 
     t_run, done = time.perf_counter(), 0
-    for family, setup in todo:
-        res = distributed.lead_only(lambda: res)  # rank 0's record (with the model it scored last) on every rank
-        key, path = f"{family}/{setup}", model_path(out, family, setup)
-        if current(family, setup):
+    ahead = None
+    if jobs > 1:  # trained ahead in workers, in the run's order; what a model reads of another waits until it is recorded
+        queue = [m for m in todo if not current(*m)]
+
+        def job(m):
+            family, setup = m
+            base = res["models"][f"sequence_cvae/{setup}"]["run_folder"] if family == "speech_prior" and current(
+                "sequence_cvae", setup) else None
+            return partial(train_ahead, str(root), family, setup, cfg, str(out), base)
+
+        def ready(m):
+            pre = needs(*m)
+            return pre is None or pre not in queue or current(*pre)
+
+        ahead = parallel.Ahead(jobs, queue, job, ready)
+    try:
+        for family, setup in todo:
+            res = distributed.lead_only(lambda: res)  # rank 0's record (with the model it scored last) on every rank
+            key, path = f"{family}/{setup}", model_path(out, family, setup)
+            if current(family, setup):
+                if lead:
+                    print(f"{key}: current (trained in {res['models'][key]['train_seconds'] / 60:.1f} min), "
+                          "not trained again")
+                continue
+            left = len([m for m in todo if not current(*m)])
+            eta = (time.perf_counter() - t_run) / done * left if done else None
             if lead:
-                print(f"{key}: current (trained in {res['models'][key]['train_seconds'] / 60:.1f} min), "
-                      "not trained again")
-            continue
-        left = len([m for m in todo if not current(*m)])
-        eta = (time.perf_counter() - t_run) / done * left if done else None
-        if lead:
-            print(f"== {key}: training ({left} models to go" + (f", about {eta / 60:.0f} min left)" if eta else ")"),
-                  flush=True)
-        base = None
-        if family == "speech_prior" and current("sequence_cvae", setup):  # the committed CVAE, not trained again
-            base = shipped_model(out, "sequence_cvae", setup, res["models"][f"sequence_cvae/{setup}"]["run_folder"])
-        t0 = time.perf_counter()
-        _, ckpt = train_model(root, family, setup, cfg, progress, base)
-        wall = time.perf_counter() - t0
-        if not lead:  # rank 0 alone ships, scores and records
+                print(f"== {key}: training ({left} models to go" + (f", about {eta / 60:.0f} min left)" if eta else ")"),
+                      flush=True)
+            base = None
+            if family == "speech_prior" and current("sequence_cvae", setup):  # the committed CVAE, not trained again
+                base = shipped_model(out, "sequence_cvae", setup, res["models"][f"sequence_cvae/{setup}"]["run_folder"])
+            t0 = time.perf_counter()
+            wall = ahead.wait((family, setup)) if ahead is not None else None  # trained in a worker, loaded below
+            _, ckpt = train_model(root, family, setup, cfg, progress, base)
+            wall = time.perf_counter() - t0 if wall is None else wall
+            if not lead:  # rank 0 alone ships, scores and records
+                done += 1
+                continue
+            ship(Path(ckpt["path"]), path)
+            h = ckpt["history"]
+            res["models"][key] = {
+                "family": family, "setup": setup, "role": SETUPS[setup][0],
+                "settings": cfg.training_settings(family, setup),
+                "commit": commit(), "corpus_fingerprint": corpus_fp, "code_fingerprint": fingerprint_of(family, fps),
+                "wall_s": round(wall, 1), "train_seconds": round(sum(r["seconds"] for r in h), 1), "epochs": len(h),
+                "best_epoch": int(np.argmin([r["val_loss"] for r in h])) + 1, "best_val_loss": float(ckpt["val_loss"]),
+                "stopped": ckpt.get("training", {}).get("stopped"), "train_windows_per_epoch": None,
+                "threads": 1 if ahead is not None else torch.get_num_threads(),
+                "checkpoint": str(path.relative_to(out)), "checkpoint_bytes": path.stat().st_size,
+                "run_folder": Path(ckpt["path"]).parent.name,
+                "test": paper_scores.score_model(root, prepared, store, split, family, setup, path, cfg),
+            }
+            res["models"][key]["train_windows_per_epoch"] = paper_scores.windows_per_epoch(prepared, split, family,
+                                                                                           setup, cfg)
+            res["models"] = in_run_order(res["models"])  # a model trained again keeps its place in the report
+            save_results(res, out)
             done += 1
-            continue
-        ship(Path(ckpt["path"]), path)
-        h = ckpt["history"]
-        res["models"][key] = {
-            "family": family, "setup": setup, "role": SETUPS[setup][0],
-            "settings": cfg.training_settings(family, setup),
-            "commit": commit(), "corpus_fingerprint": corpus_fp, "code_fingerprint": fingerprint_of(family, fps),
-            "wall_s": round(wall, 1), "train_seconds": round(sum(r["seconds"] for r in h), 1), "epochs": len(h),
-            "best_epoch": int(np.argmin([r["val_loss"] for r in h])) + 1, "best_val_loss": float(ckpt["val_loss"]),
-            "stopped": ckpt.get("training", {}).get("stopped"), "train_windows_per_epoch": None,
-            "checkpoint": str(path.relative_to(out)), "checkpoint_bytes": path.stat().st_size,
-            "run_folder": Path(ckpt["path"]).parent.name,
-            "test": paper_scores.score_model(root, prepared, store, split, family, setup, path, cfg),
-        }
-        res["models"][key]["train_windows_per_epoch"] = paper_scores.windows_per_epoch(prepared, split, family, setup, cfg)
-        res["models"] = in_run_order(res["models"])  # a model trained again keeps its place in the report
-        save_results(res, out)
-        done += 1
-        print(f"{key}: {len(h)} epochs in {wall / 60:.1f} min, best validation loss {ckpt['val_loss']:.4f}", flush=True)
-        if on_model is not None:
-            on_model(key, res)
+            print(f"{key}: {len(h)} epochs in {wall / 60:.1f} min, best validation loss {ckpt['val_loss']:.4f}",
+                  flush=True)
+            if on_model is not None:
+                on_model(key, res)
+    finally:
+        if ahead is not None:
+            ahead.close()
     if not lead:
         return res
     stale = [f"{f}/{s}" for f, s in MODELS if not current(f, s)]

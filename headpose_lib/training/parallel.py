@@ -17,8 +17,12 @@ a model trains it this way, so a checkpoint holds the same weights whichever not
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
 import os
+import signal
+import sys
+import time
 from concurrent.futures import ProcessPoolExecutor
 from functools import partial
 from typing import Callable
@@ -73,6 +77,64 @@ def ensure_all(jobs: list[Callable], workers: int | None = None, then: list[Call
                     raise HeadposeError(out[1], out[2])
                 notes.append(None if out is None else out[2])
     return notes
+
+
+def _one_thread_tied() -> None:
+    """Worker start-up for `Ahead`: one torch thread, and (on Linux) ended with the process that started it."""
+    _one_thread()
+    if sys.platform.startswith("linux"):  # PR_SET_PDEATHSIG: a run killed outright leaves no trainer behind
+        ctypes.CDLL(None).prctl(1, signal.SIGTERM)
+
+
+def _timed(job: Callable) -> tuple[float, tuple[str, str | None, str] | None]:
+    """Run one job in a worker: (its seconds, None or what went wrong as `_run` says it)."""
+    t = time.perf_counter()
+    out = _run(job)
+    return time.perf_counter() - t, out
+
+
+class Ahead:
+    """Jobs run ahead of their caller in `workers` processes of one thread each, and waited for one by one.
+
+    `keys` are started in their order as workers come free, each once `ready(key)` holds (a job that reads what
+    the caller records of an earlier one waits for it); `job(key)` makes its picklable call. The caller takes each
+    key's result with `wait`, in any order, and records it while the workers train the next ones.
+    """
+
+    def __init__(self, workers: int, keys: list, job: Callable, ready: Callable = lambda key: True):
+        ctx = multiprocessing.get_context("spawn")
+        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_one_thread_tied)
+        self._workers, self._queue, self._job, self._ready, self._running = workers, list(keys), job, ready, {}
+        self.fill()
+
+    def fill(self) -> None:
+        """Start queued jobs, in order, while a worker is free and the next one is ready."""
+        while self._queue and len(self._running) < self._workers and self._ready(self._queue[0]):
+            key = self._queue.pop(0)
+            self._running[key] = self._pool.submit(_timed, self._job(key))
+
+    def wait(self, key) -> float:
+        """The seconds the job of `key` ran in its worker, once it has finished (started now if it had not been)."""
+        if key not in self._running:
+            if key not in self._queue:
+                raise KeyError(key)
+            self._queue.remove(key)
+            self._running[key] = self._pool.submit(_timed, self._job(key))
+        try:
+            secs, out = self._running.pop(key).result()
+        except Exception as e:  # a worker that died (memory, a signal) or a bug: say which job
+            raise HeadposeError(None, f"training {key} in a worker process failed: {e!r}") from e
+        if out is not None:
+            raise HeadposeError(out[1], out[2])
+        self.fill()
+        return secs
+
+    def close(self) -> None:
+        """Stop: nothing queued starts, and a job still training is ended (its checkpoints let a rerun resume)."""
+        self._queue.clear()
+        for p in list(getattr(self._pool, "_processes", {}).values()):
+            p.terminate()
+        self._pool.shutdown(wait=True, cancel_futures=True)
 
 
 def largest_first(setups) -> list[str]:

@@ -360,3 +360,34 @@ def test_the_status_says_which_models_count_and_why_the_others_do_not(toy_run, t
     said = capsys.readouterr().out
     assert f"0 of {n} models current" in said and "no paper-scale causal models yet" in said
     assert not (tmp_path / "none").exists()  # nothing is made
+
+
+def test_models_trained_ahead_in_workers_are_the_ones_one_process_trains(toy_run, tmp_path):
+    """--jobs 2: a sequence CVAE and its speech prior per setup, the prior started once its CVAE is recorded;
+    on one thread each, the same weights and scores as the toy run's one process."""
+    from headpose_lib.models import speech_prior
+    corpus, out, res = toy_run
+    fresh, copy = tmp_path / "corpus", tmp_path / "results"
+    shutil.copytree(corpus, fresh, ignore=shutil.ignore_patterns("checkpoints"))
+    shutil.copytree(out, copy)
+    landed, names = paper.load_results(copy), []
+    for s in speech_prior.SETUPS:
+        for family in ("sequence_cvae", "speech_prior"):
+            del landed["models"][f"{family}/{s}"]
+            names.append(f"{family}/{s}")
+    paper.save_results(landed, copy)
+    again = paper.run(fresh, copy, TOY, only=names, evaluate=False, progress=False, jobs=2)
+    assert torch.get_num_threads() == 1  # as make test runs it: the toy run's models were trained on one thread too
+    for name in names:
+        new, old = again["models"][name], res["models"][name]
+        assert new["threads"] == 1 and new["run_folder"] == old["run_folder"]
+        assert new["test"]["mse"] == old["test"]["mse"] and new["best_val_loss"] == old["best_val_loss"]
+    for s in speech_prior.SETUPS:
+        prior = load_checkpoint(copy / again["models"][f"speech_prior/{s}"]["checkpoint"])
+        assert prior["extra"]["cvae"] == again["models"][f"sequence_cvae/{s}"]["run_folder"]
+
+
+def test_jobs_is_checked_before_anything_is_made(tmp_path, capsys):
+    assert main(["paper", "--corpus", str(tmp_path / "corpus"), "--out", str(tmp_path / "out"), "--jobs", "0"]) == 2
+    assert "--jobs 0: give 1 or more" in capsys.readouterr().err
+    assert not (tmp_path / "corpus").exists() and not (tmp_path / "out").exists()

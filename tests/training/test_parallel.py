@@ -118,3 +118,35 @@ def test_setups_train_in_the_workers_and_are_only_loaded_here(corpus_copy, monke
     assert problems == {} and sorted(models) == sorted(ckpts) == ["speaker_A", "speaker_AB"]
     assert all(len(ck["history"]) == 1 and ck["path"].startswith(str(checkpoints_dir(corpus_copy)))
                for ck in ckpts.values())
+
+
+def test_jobs_run_ahead_in_order_each_once_what_it_needs_is_recorded(tmp_path):
+    paths = {k: tmp_path / f"{k}.txt" for k in "abc"}
+    recorded = set()  # what the caller has taken with wait: "c" needs "a"'s
+    ahead = parallel.Ahead(2, list("abc"), lambda k: partial(record_slowly, paths[k]),
+                           ready=lambda k: k != "c" or "a" in recorded)
+    try:
+        assert ahead.wait("a") >= 0.3 and paths["a"].is_file()
+        assert not paths["c"].exists()  # it could not start before "a" was recorded
+        recorded.add("a")
+        ahead.fill()
+        for k in "bc":
+            assert ahead.wait(k) >= 0.3
+    finally:
+        ahead.close()
+    seen = [paths[k].read_text().split() for k in "abc"]
+    assert all(threads == "1" and int(pid) != os.getpid() for pid, threads in seen)
+    with pytest.raises(KeyError):
+        ahead.wait("d")
+
+
+def test_a_job_run_ahead_brings_its_error_back_and_close_ends_the_others(tmp_path):
+    ahead = parallel.Ahead(2, ["bad", "slow"], lambda k: partial(fail, "bad") if k == "bad" else partial(
+        time.sleep, 30))
+    t = time.perf_counter()
+    try:
+        with pytest.raises(HeadposeError, match=r"^some/file.wav: sample rate 8000"):
+            ahead.wait("bad")
+    finally:
+        ahead.close()  # the 30 s job is ended, not waited for
+    assert time.perf_counter() - t < 20

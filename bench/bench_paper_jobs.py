@@ -1,0 +1,84 @@
+"""The paper run's models at its sizes: two trained at once, one thread each, against one after the other on two.
+
+Each repeat trains two of `headpose paper`'s models (`experiment.paper_run.train_model`, the run's own code and
+`PaperConfig` sizes, capped at a few epochs) from scratch in a scratch copy of the corpus, twice: one after the
+other in this process on two torch threads (how `headpose paper` trains), and both at once through
+`training.parallel.ensure_all` (two worker processes of one thread each, `headpose paper --jobs 2`). The two
+ways alternate so that a busy machine slows them alike. It prints every repeat's seconds, the medians and their
+ratio. The default pair is the two single-actor speaker BLSTMs (64 units per direction each), alike in cost,
+so that neither worker waits long for the other.
+
+    .venv/bin/python bench/bench_paper_jobs.py --repeats 3
+    .venv/bin/python bench/bench_paper_jobs.py --models prior_motion/speaker_A cvae/speaker_AB --epochs 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import statistics
+import tempfile
+import time
+from dataclasses import replace
+from functools import partial
+from pathlib import Path
+
+import torch
+
+from headpose_lib.core.paths import corpus_dir
+from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
+from headpose_lib.experiment.paper_run import PaperConfig, train_model
+from headpose_lib.features.store import ensure_features
+from headpose_lib.training import parallel
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    """Command-line options."""
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--corpus", default=None, help="corpus folder (default: $HEADPOSE_CORPUS or data/synthetic)")
+    p.add_argument("--models", nargs=2, default=["blstm/speaker_A", "blstm/speaker_B"], metavar="FAMILY/SETUP",
+                   help="the two models trained (default: %(default)s)")
+    p.add_argument("--epochs", type=int, default=2, help="epochs of each training (default: %(default)s)")
+    p.add_argument("--repeats", type=int, default=3, help="repeats of each way (default: %(default)s)")
+    return p.parse_args(argv)
+
+
+def scratch_copy(src: Path, dst: Path) -> Path:
+    """The corpus at dst: sessions and truth linked, its features, prepared poses and splits copied, no models."""
+    dst.mkdir(parents=True)
+    for name in ("sessions", "truth"):
+        (dst / name).symlink_to(src / name)
+    shutil.copy(src / "corpus.json", dst / "corpus.json")
+    shutil.copytree(src / "derived", dst / "derived", ignore=shutil.ignore_patterns("checkpoints"))
+    return dst
+
+
+def main(argv=None) -> None:
+    args = parse_args(argv)
+    src = corpus_dir(args.corpus)
+    ensure_prepared(src), ensure_features(src), ensure_splits(src)  # once, outside the timings
+    cfg = replace(PaperConfig(), max_epochs=args.epochs)
+    models = [tuple(m.split("/", 1)) for m in args.models]
+    runs = {"in turn, 2 threads": [], "at once, 1 thread each": []}
+    for r in range(args.repeats):
+        for name in runs:
+            with tempfile.TemporaryDirectory() as tmp:
+                corpus = str(scratch_copy(src, Path(tmp) / "corpus"))
+                t = time.perf_counter()
+                if name.startswith("in turn"):
+                    torch.set_num_threads(2)
+                    for family, setup in models:
+                        train_model(corpus, family, setup, cfg, progress=False)
+                else:
+                    parallel.ensure_all([partial(train_model, corpus, f, s, cfg, False) for f, s in models], workers=2)
+                runs[name].append(time.perf_counter() - t)
+            print(f"repeat {r + 1}: {name}: {runs[name][-1]:.1f} s", flush=True)
+    med = {k: statistics.median(v) for k, v in runs.items()}
+    print(f"\n{' and '.join(args.models)}, {args.epochs} epochs each, paper sizes, corpus {src.name}")
+    for k, v in med.items():
+        print(f"{k:<24} median {v:7.1f} s  (runs {', '.join(f'{s:.1f}' for s in runs[k])})")
+    print(f"at once against in turn: {med['in turn, 2 threads'] / med['at once, 1 thread each']:.2f}x faster")
+
+
+if __name__ == "__main__":
+    main()
