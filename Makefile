@@ -70,16 +70,21 @@ PAPER_CORPUS ?= data/paper
 paper: install
 	$(VENV)/bin/headpose paper --corpus "$(PAPER_CORPUS)" $(if $(COMMIT),--commit)
 
+UNIT := OMP_NUM_THREADS=1 $(PY) -m pytest tests -q -n 2
+NBVAL := $(PY) -m pytest --nbval --nbval-current-env notebooks -q
+
 unit: install
-	OMP_NUM_THREADS=1 $(PY) -m pytest tests -q -n 2
+	$(UNIT)
 
 nbval: install
-	$(PY) -m pytest --nbval --nbval-current-env notebooks -q
+	$(NBVAL)
 
-# the unit tests run beside the notebooks, whose cells between trainings leave a core idle; each line of
-# output comes whole (--output-sync=line), and `make unit` or `make nbval` runs one of the two alone
+# the unit tests run beside the notebooks, whose cells between trainings leave a core idle: the notebooks'
+# report comes as they run, the unit tests' (build/unit.log) once both have ended
 test: install
-	$(MAKE) --no-print-directory -j 2 --output-sync=line unit nbval
+	@mkdir -p build; $(UNIT) -p no:cacheprovider > build/unit.log 2>&1 & unit=$$!; \
+	$(NBVAL); nb=$$?; wait $$unit; u=$$?; echo "== the unit tests (tests/)"; cat build/unit.log; \
+	exit $$((nb || u))
 
 clean:
 	rm -rf build "$(HEADPOSE_CORPUS)/derived"

@@ -10,6 +10,9 @@ own process, which loads the checkpoint. A job always runs on one thread, whatev
 weights do not depend on how many ran beside it. The workers are spawned, not forked: a script that calls
 this (or `evaluation.scoring.ensure_models`) keeps its top-level work under `if __name__ == "__main__":`.
 
+`Ahead` is the paper run's (`headpose paper --jobs N`): models trained ahead of a caller that records each one
+as it lands, in its own order, while the workers train the next.
+
 `ensure_setups` is the notebooks' use of it: one family's setups in workers, the combined setups (twice the data)
 first so that the two cores finish together, then each loaded in the caller's process. Every notebook that needs
 a model trains it this way, so a checkpoint holds the same weights whichever notebook happened to train it.
