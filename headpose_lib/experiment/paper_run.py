@@ -47,6 +47,7 @@ from headpose_lib.models.cvae import CVAEConfig
 from headpose_lib.models.prior_motion import PriorMotionConfig
 from headpose_lib.models.registry import SETUPS
 from headpose_lib.models.windows import WindowConfig
+from headpose_lib.synthetic import truth
 from headpose_lib.training import cache, distributed, parallel
 from headpose_lib.training.causal import ensure_causal
 from headpose_lib.training.checkpoint import load_checkpoint, write_checkpoint
@@ -138,11 +139,14 @@ def commit() -> str:
 
 
 def ensure_paper_corpus(corpus, seed: int = 0) -> Path:
-    """The paper profile corpus at `corpus`, generated there first if the folder holds none."""
+    """The paper profile corpus at `corpus`, generated there first if the folder holds none; one that another
+    version of the generator made is refused before anything is trained (the corpus fingerprint covers the turns,
+    not the motion, and the evaluation reads the generator's truth)."""
     from headpose_lib.synthetic.generator import generate
     root = corpus_dir(corpus)
     if not (root / "corpus.json").is_file():
         generate(root, "paper", seed)
+    truth.check_version(load_corpus(root))
     return root
 
 

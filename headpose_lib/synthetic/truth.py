@@ -41,15 +41,21 @@ def generator_info(corpus: Corpus) -> dict:
     return _generator_info(_truth_dir(corpus) / "generator.json")
 
 
-def styles(corpus: Corpus) -> dict:
-    """The motion styles of actors 0 (A) and 1 (B) that made the corpus."""
-    from headpose_lib.synthetic.generator import GENERATOR_VERSION, styles_from_json
+def check_version(corpus: Corpus) -> dict:
+    """generator.json, refused in one line where another version of the generator made the corpus."""
+    from headpose_lib.synthetic.generator import GENERATOR_VERSION
     info = generator_info(corpus)
     if info.get("generator_version") != GENERATOR_VERSION:
         raise HeadposeError(_truth_dir(corpus) / "generator.json", f"made by generator version "
                             f"{info.get('generator_version')}, this code draws version {GENERATOR_VERSION}: "
                             f"generate the corpus again (headpose corpus generate --overwrite)")
-    return styles_from_json(info["styles"])
+    return info
+
+
+def styles(corpus: Corpus) -> dict:
+    """The motion styles of actors 0 (A) and 1 (B) that made the corpus."""
+    from headpose_lib.synthetic.generator import styles_from_json
+    return styles_from_json(check_version(corpus)["styles"])
 
 
 def session_truth(corpus: Corpus, session: str) -> dict:

@@ -391,3 +391,13 @@ def test_jobs_is_checked_before_anything_is_made(tmp_path, capsys):
     assert main(["paper", "--corpus", str(tmp_path / "corpus"), "--out", str(tmp_path / "out"), "--jobs", "0"]) == 2
     assert "--jobs 0: give 1 or more" in capsys.readouterr().err
     assert not (tmp_path / "corpus").exists() and not (tmp_path / "out").exists()
+
+
+def test_a_corpus_of_another_generator_version_is_refused_before_anything_is_trained(tiny_corpus, tmp_path):
+    corpus = shutil.copytree(tiny_corpus, tmp_path / "corpus", ignore=shutil.ignore_patterns("checkpoints"))
+    gen = corpus / "truth" / "generator.json"
+    gen.write_text(json.dumps({**json.loads(gen.read_text()), "generator_version": 1}))
+    with pytest.raises(HeadposeError, match="made by generator version 1, this code draws version") as e:
+        paper.run(corpus, tmp_path / "out", TOY, progress=False)
+    assert e.value.path == str(gen)
+    assert not (tmp_path / "out").exists() and not (corpus / "derived" / "checkpoints").exists()
