@@ -178,6 +178,14 @@ def fingerprint(corpus: Corpus) -> str:
     return h.hexdigest()[:16]
 
 
+def track_files(corpus: Corpus) -> dict:
+    """Each head track (a landmarks or pose file) by size and modification time, as prepared.json records them: the
+    fingerprint covers the turns, so tracks imported again under the same turns prepare again (as the feature store
+    computes a channel again when its audio file changes)."""
+    return {f"{s.session_id}/{kind}_{a}": [st.st_size, st.st_mtime_ns] for s in corpus.sessions for a in ACTORS
+            for kind in ("landmarks", "pose") if s.has(kind, a) for st in [s.path(kind, a).stat()]}
+
+
 def tracked(session, actor: str) -> bool:
     """Whether the actor has a head track (landmarks or pose) in the session."""
     return session.has("landmarks", actor) or session.has("pose", actor)
@@ -293,10 +301,11 @@ def prepare(corpus_path=None, z_threshold: float = Z_THRESHOLD, force: bool = Fa
     """Prepare the corpus into derived/prepared/ (idempotent: a current prepared corpus is reused)."""
     corpus = load_corpus(corpus_path)
     out = prepared_dir(corpus.root)
-    fp = fingerprint(corpus)
+    fp, tracks = fingerprint(corpus), track_files(corpus)
     if not force and (out / "prepared.json").is_file():
         info = json.loads((out / "prepared.json").read_text())
-        if info.get("fingerprint") == fp and info.get("version") == PREPARED_VERSION and info.get("z_threshold") == z_threshold:
+        if (info.get("fingerprint"), info.get("version"), info.get("z_threshold"), info.get("tracks")) == (
+                fp, PREPARED_VERSION, z_threshold, tracks):
             return load_prepared(corpus.root)
     validate(corpus)
     rotations = {a: _actor_rotations(corpus, a, corpus.sessions) for a in ACTORS}
@@ -340,7 +349,7 @@ def prepare(corpus_path=None, z_threshold: float = Z_THRESHOLD, force: bool = Fa
                 w.writerow([u.utt_id, u.session, u.speaker, u.start_frame, u.end_frame, k, f"{z:.2f}", why])
         write_text(tmp / "norm.json", json.dumps({"mean_deg": mean.tolist(), "std_deg": std.tolist(),
                                                   "axes": list(stats.AXES), "n_frames": int(len(frames))}, indent=1))
-        info = {"version": PREPARED_VERSION, "fingerprint": fp, "z_threshold": z_threshold,
+        info = {"version": PREPARED_VERSION, "fingerprint": fp, "z_threshold": z_threshold, "tracks": tracks,
                 "points": {a: None if p is None else p.tolist() for a, p in points.items()},
                 "n_utterances": len(utts), "n_kept": len(kept)}
         write_text(tmp / "prepared.json", json.dumps(info, indent=1))  # last: marks the folder complete

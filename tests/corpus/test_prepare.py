@@ -72,6 +72,25 @@ def test_prepare_is_idempotent(tiny_corpus):
     assert (p.root / "prepared.json").stat().st_mtime_ns == stamp
 
 
+def test_tracks_imported_again_under_the_same_turns_prepare_again(corpus_copy):
+    """The fingerprint covers the turns; a changed landmarks file (a track imported again) makes the poses again."""
+    session = load_corpus(corpus_copy).sessions[0]
+    before = prepare.prepare(corpus_copy).pose(session.session_id, "A", norm=None).copy()  # (T, 3) degrees
+    path = session.path("landmarks", "A")
+    lm = np.load(path)  # (T, n_landmarks, 3)
+    a = np.radians(10.0) * np.sin(np.arange(len(lm)) / 30.0)  # (T,) a yaw swing on top of the recorded motion
+    c, s = np.cos(a), np.sin(a)
+    yaw = np.stack([np.stack([c, 0 * c, s], -1), np.stack([0 * c, 1 + 0 * c, 0 * c], -1), np.stack([-s, 0 * c, c], -1)], 1)
+    np.save(path, np.einsum("tij,tnj->tni", yaw, lm).astype(lm.dtype))  # the same frames, another head motion
+    after = prepare.prepare(corpus_copy)
+    assert prepare.fingerprint(load_corpus(corpus_copy)) == json.loads((after.root / "prepared.json").read_text())["fingerprint"]
+    yaw = after.pose(session.session_id, "A", norm=None)[:, 1] - before[:, 1]  # (T,)
+    assert np.corrcoef(yaw, np.sin(np.arange(len(lm)) / 30.0))[0, 1] > 0.9  # the swing is in the prepared poses
+    stamp = (after.root / "prepared.json").stat().st_mtime_ns
+    prepare.prepare(corpus_copy)  # and the corpus is current again
+    assert (after.root / "prepared.json").stat().st_mtime_ns == stamp
+
+
 def _break(root, how):
     s = root / "sessions" / "s001"
     if how == "missing":
