@@ -1,11 +1,12 @@
-"""The paper run's models at its sizes: two trained at once, one thread each, against one after the other on two.
+"""The paper run's models at its sizes on two CPU cores: two at once, one after the other, or each on two processes.
 
 Each repeat trains two of `headpose paper`'s models (`experiment.paper_run.train_model`, the run's own code and
-`PaperConfig` sizes, capped at a few epochs) from scratch in a scratch copy of the corpus, twice: one after the
-other in this process on two torch threads (how `headpose paper` trains), and both at once through
-`training.parallel.ensure_all` (two worker processes of one thread each, `headpose paper --jobs 2`). The two
-ways alternate so that a busy machine slows them alike. It prints every repeat's seconds, the medians and their
-ratio. The default pair is the two single-actor speaker BLSTMs (64 units per direction each), alike in cost,
+`PaperConfig` sizes, capped at a few epochs) from scratch in a scratch copy of the corpus, three ways: one after
+the other in this process on two torch threads (`headpose paper`), both at once through
+`training.parallel.ensure_all` (two worker processes of one thread each, `headpose paper --jobs 2`), and one after
+the other, each on two processes of one thread under DistributedDataParallel (`training.distributed.spawn`, as
+`torchrun --nproc_per_node=2 ... paper` trains). The ways alternate so that a busy machine slows them alike. It
+prints every repeat's seconds, the medians and each way's ratio to the first. The default pair is the two single-actor speaker BLSTMs (64 units per direction each), alike in cost,
 so that neither worker waits long for the other.
 
     .venv/bin/python bench/bench_paper_jobs.py --repeats 3
@@ -29,7 +30,7 @@ from headpose_lib.core.paths import corpus_dir
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.experiment.paper_run import PaperConfig, train_model
 from headpose_lib.features.store import ensure_features
-from headpose_lib.training import parallel
+from headpose_lib.training import distributed, parallel
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -53,31 +54,41 @@ def scratch_copy(src: Path, dst: Path) -> Path:
     return dst
 
 
+def train_quietly(corpus: str, family: str, setup: str, cfg: PaperConfig) -> None:
+    """One model trained into the corpus's checkpoint cache (on every rank of a process group)."""
+    train_model(corpus, family, setup, cfg, progress=False)
+
+
 def main(argv=None) -> None:
     args = parse_args(argv)
     src = corpus_dir(args.corpus)
     ensure_prepared(src), ensure_features(src), ensure_splits(src)  # once, outside the timings
     cfg = replace(PaperConfig(), max_epochs=args.epochs)
     models = [tuple(m.split("/", 1)) for m in args.models]
-    runs = {"in turn, 2 threads": [], "at once, 1 thread each": []}
+    turn, once, ddp = "in turn, 2 threads", "at once, 1 thread each", "in turn, 2 processes each"
+    runs = {turn: [], once: [], ddp: []}
     for r in range(args.repeats):
         for name in runs:
             with tempfile.TemporaryDirectory() as tmp:
                 corpus = str(scratch_copy(src, Path(tmp) / "corpus"))
                 t = time.perf_counter()
-                if name.startswith("in turn"):
+                if name == turn:
                     torch.set_num_threads(2)
                     for family, setup in models:
                         train_model(corpus, family, setup, cfg, progress=False)
-                else:
+                elif name == once:
                     parallel.ensure_all([partial(train_model, corpus, f, s, cfg, False) for f, s in models], workers=2)
+                else:
+                    for family, setup in models:
+                        distributed.spawn(2, train_quietly, corpus, family, setup, cfg)
                 runs[name].append(time.perf_counter() - t)
             print(f"repeat {r + 1}: {name}: {runs[name][-1]:.1f} s", flush=True)
     med = {k: statistics.median(v) for k, v in runs.items()}
     print(f"\n{' and '.join(args.models)}, {args.epochs} epochs each, paper sizes, corpus {src.name}")
     for k, v in med.items():
-        print(f"{k:<24} median {v:7.1f} s  (runs {', '.join(f'{s:.1f}' for s in runs[k])})")
-    print(f"at once against in turn: {med['in turn, 2 threads'] / med['at once, 1 thread each']:.2f}x faster")
+        print(f"{k:<26} median {v:7.1f} s  (runs {', '.join(f'{s:.1f}' for s in runs[k])})")
+    for k in (once, ddp):
+        print(f"{k} against {turn}: {med[turn] / med[k]:.2f}x faster")
 
 
 if __name__ == "__main__":
