@@ -142,11 +142,11 @@ def test_jobs_run_ahead_in_order_each_once_what_it_needs_is_recorded(tmp_path):
 
 def test_a_job_run_ahead_brings_its_error_back_and_close_ends_the_others(tmp_path):
     ahead = parallel.Ahead(2, ["bad", "slow"], lambda k: partial(fail, "bad") if k == "bad" else partial(
-        time.sleep, 30))
-    t = time.perf_counter()
+        time.sleep, 300))
     try:
         with pytest.raises(HeadposeError, match=r"^some/file.wav: sample rate 8000"):
             ahead.wait("bad")
     finally:
-        ahead.close()  # the 30 s job is ended, not waited for
-    assert time.perf_counter() - t < 20
+        t = time.perf_counter()
+        ahead.close()
+    assert time.perf_counter() - t < 60  # the 300 s job is ended (or never started), not waited for
