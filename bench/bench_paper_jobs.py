@@ -16,7 +16,6 @@ so that neither worker waits long for the other.
 from __future__ import annotations
 
 import argparse
-import shutil
 import statistics
 import tempfile
 import time
@@ -26,6 +25,7 @@ from pathlib import Path
 
 import torch
 
+from bench_parallel import scratch_copy
 from headpose_lib.core.paths import corpus_dir
 from headpose_lib.corpus.prepare import ensure_prepared, ensure_splits
 from headpose_lib.experiment.paper_run import PaperConfig, train_model
@@ -44,16 +44,6 @@ def parse_args(argv=None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def scratch_copy(src: Path, dst: Path) -> Path:
-    """The corpus at dst: sessions and truth linked, its features, prepared poses and splits copied, no models."""
-    dst.mkdir(parents=True)
-    for name in ("sessions", "truth"):
-        (dst / name).symlink_to(src / name)
-    shutil.copy(src / "corpus.json", dst / "corpus.json")
-    shutil.copytree(src / "derived", dst / "derived", ignore=shutil.ignore_patterns("checkpoints"))
-    return dst
-
-
 def train_quietly(corpus: str, family: str, setup: str, cfg: PaperConfig) -> None:
     """One model trained into the corpus's checkpoint cache (on every rank of a process group)."""
     train_model(corpus, family, setup, cfg, progress=False)
@@ -70,7 +60,7 @@ def main(argv=None) -> None:
     for r in range(args.repeats):
         for name in runs:
             with tempfile.TemporaryDirectory() as tmp:
-                corpus = str(scratch_copy(src, Path(tmp) / "corpus"))
+                corpus = str(scratch_copy(src, Path(tmp) / "corpus", leave_out=("checkpoints",)))  # no models
                 t = time.perf_counter()
                 if name == turn:
                     torch.set_num_threads(2)

@@ -35,13 +35,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def scratch_copy(src: Path, dst: Path) -> Path:
-    """The corpus at dst: sessions and truth linked, derived features, poses, splits and BLSTMs copied, no CVAEs."""
+def scratch_copy(src: Path, dst: Path, leave_out: tuple[str, ...] = ("cvae", "sequence_cvae")) -> Path:
+    """The corpus at dst: sessions and truth linked, derived/ copied but for the folders named in leave_out (by
+    default the CVAEs: features, poses, splits and BLSTMs are copied)."""
     dst.mkdir(parents=True)
     for name in ("sessions", "truth"):
         (dst / name).symlink_to(src / name)
     shutil.copy(src / "corpus.json", dst / "corpus.json")
-    shutil.copytree(src / "derived", dst / "derived", ignore=shutil.ignore_patterns("cvae", "sequence_cvae"))
+    shutil.copytree(src / "derived", dst / "derived", ignore=shutil.ignore_patterns(*leave_out))
     return dst
 
 
