@@ -26,6 +26,7 @@ import os
 import signal
 import sys
 import time
+from concurrent import futures
 from concurrent.futures import ProcessPoolExecutor
 from functools import partial
 from typing import Callable
@@ -112,17 +113,22 @@ class Ahead:
 
     def fill(self) -> None:
         """Start queued jobs, in order, while a worker is free and the next one is ready."""
-        while self._queue and len(self._running) < self._workers and self._ready(self._queue[0]):
+        while (self._queue and sum(not f.done() for f in self._running.values()) < self._workers
+               and self._ready(self._queue[0])):
             key = self._queue.pop(0)
             self._running[key] = self._pool.submit(_timed, self._job(key))
 
     def wait(self, key) -> float:
-        """The seconds the job of `key` ran in its worker, once it has finished (started now if it had not been)."""
+        """The seconds the job of `key` ran in its worker, once it has finished (started now if it had not been);
+        meanwhile each worker that comes free takes the next job."""
         if key not in self._running:
             if key not in self._queue:
                 raise KeyError(key)
             self._queue.remove(key)
             self._running[key] = self._pool.submit(_timed, self._job(key))
+        while not self._running[key].done():
+            futures.wait([f for f in self._running.values() if not f.done()], return_when=futures.FIRST_COMPLETED)
+            self.fill()
         try:
             secs, out = self._running.pop(key).result()
         except Exception as e:  # a worker that died (memory, a signal) or a bug: say which job

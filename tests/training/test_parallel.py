@@ -140,6 +140,24 @@ def test_jobs_run_ahead_in_order_each_once_what_it_needs_is_recorded(tmp_path):
         ahead.wait("d")
 
 
+def record_after(path, seconds):
+    """A job that writes its file after `seconds`."""
+    time.sleep(seconds)
+    path.write_text(str(time.time()))
+
+
+def test_a_worker_that_comes_free_takes_the_next_job_while_the_caller_waits(tmp_path):
+    paths = {k: tmp_path / f"{k}.txt" for k in "abc"}
+    seconds = {"a": 4.0, "b": 0.2, "c": 0.2}  # b ends long before a; c should take its worker meanwhile
+    ahead = parallel.Ahead(2, list("abc"), lambda k: partial(record_after, paths[k], seconds[k]))
+    try:
+        ahead.wait("a")
+        assert paths["c"].is_file() and float(paths["c"].read_text()) < float(paths["a"].read_text())
+        assert ahead.wait("b") < 4.0 and ahead.wait("c") < 4.0
+    finally:
+        ahead.close()
+
+
 def test_a_job_run_ahead_brings_its_error_back_and_close_ends_the_others(tmp_path):
     ahead = parallel.Ahead(2, ["bad", "slow"], lambda k: partial(fail, "bad") if k == "bad" else partial(
         time.sleep, 300))
