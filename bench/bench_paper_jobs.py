@@ -6,8 +6,9 @@ the other in this process on two torch threads (`headpose paper`), both at once 
 `training.parallel.ensure_all` (two worker processes of one thread each, `headpose paper --jobs 2`), and one after
 the other, each on two processes of one thread under DistributedDataParallel (`training.distributed.spawn`, as
 `torchrun --nproc_per_node=2 ... paper` trains). The ways alternate so that a busy machine slows them alike. It
-prints every repeat's seconds, the medians and each way's ratio to the first. The default pair is the two single-actor speaker BLSTMs (64 units per direction each), alike in cost,
-so that neither worker waits long for the other.
+prints every repeat's seconds, the medians and each way's ratio to the first. The default pair is the two
+single-actor speaker BLSTMs (64 units per direction each), alike in cost, so that neither worker waits long for
+the other.
 
     .venv/bin/python bench/bench_paper_jobs.py --repeats 3
     .venv/bin/python bench/bench_paper_jobs.py --models prior_motion/speaker_A cvae/speaker_AB --epochs 1

@@ -362,16 +362,17 @@ def _run(corpus, out: Path, cfg: PaperConfig, only, evaluate: bool, progress: bo
         return is_current(res["models"].get(f"{family}/{setup}"), cfg, corpus_fp, fingerprint_of(family, fps),
                           model_path(out, family, setup))
 
+    def base_folder(family, setup):  # a speech prior's committed CVAE, fitted to as shipped, not trained again
+        current_cvae = family == "speech_prior" and current("sequence_cvae", setup)
+        return res["models"][f"sequence_cvae/{setup}"]["run_folder"] if current_cvae else None
+
     t_run, done = time.perf_counter(), 0
     ahead = None
     if jobs > 1:  # trained ahead in workers, in the run's order; what a model reads of another waits until it is recorded
         queue = [m for m in todo if not current(*m)]
 
         def job(m):
-            family, setup = m
-            base = res["models"][f"sequence_cvae/{setup}"]["run_folder"] if family == "speech_prior" and current(
-                "sequence_cvae", setup) else None
-            return partial(train_ahead, str(root), family, setup, cfg, str(out), base)
+            return partial(train_ahead, str(root), *m, cfg, str(out), base_folder(*m))
 
         def ready(m):
             pre = needs(*m)
@@ -392,9 +393,8 @@ def _run(corpus, out: Path, cfg: PaperConfig, only, evaluate: bool, progress: bo
             if lead:
                 print(f"== {key}: training ({left} models to go" + (f", about {eta / 60:.0f} min left)" if eta else ")"),
                       flush=True)
-            base = None
-            if family == "speech_prior" and current("sequence_cvae", setup):  # the committed CVAE, not trained again
-                base = shipped_model(out, "sequence_cvae", setup, res["models"][f"sequence_cvae/{setup}"]["run_folder"])
+            folder = base_folder(family, setup)
+            base = shipped_model(out, "sequence_cvae", setup, folder) if folder else None
             t0 = time.perf_counter()
             wall = ahead.wait((family, setup)) if ahead is not None else None  # trained in a worker, loaded below
             _, ckpt = train_model(root, family, setup, cfg, progress, base)

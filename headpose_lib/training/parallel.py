@@ -26,7 +26,7 @@ import os
 import signal
 import sys
 import time
-from concurrent import futures
+import concurrent.futures
 from concurrent.futures import ProcessPoolExecutor
 from functools import partial
 from typing import Callable
@@ -57,6 +57,15 @@ def _run(job: Callable) -> tuple[str, str | None, str] | None:
     return None
 
 
+def _outcome(future, what) -> tuple | None:
+    """A job's result from its worker, or one line naming the job where the worker died (memory, a signal) or met
+    a bug."""
+    try:
+        return future.result()
+    except Exception as e:
+        raise HeadposeError(None, f"training {what} in a worker process failed: {e!r}") from e
+
+
 def ensure_all(jobs: list[Callable], workers: int | None = None, then: list[Callable] = ()) -> list[str | None]:
     """Run every job (training into the checkpoint cache), `workers` at once, each on one thread.
 
@@ -73,10 +82,7 @@ def ensure_all(jobs: list[Callable], workers: int | None = None, then: list[Call
         for phase in (jobs, then):
             futures = [pool.submit(_run, job) for job in phase]
             for job, f in zip(phase, futures):
-                try:
-                    out = f.result()
-                except Exception as e:  # a worker that died (memory, a signal) or a bug: say which job
-                    raise HeadposeError(None, f"training in a worker process failed ({job}): {e!r}") from e
+                out = _outcome(f, job)
                 if out is not None and out[0] == "error":
                     raise HeadposeError(out[1], out[2])
                 notes.append(None if out is None else out[2])
@@ -115,8 +121,11 @@ class Ahead:
         """Start queued jobs, in order, while a worker is free and the next one is ready."""
         while (self._queue and sum(not f.done() for f in self._running.values()) < self._workers
                and self._ready(self._queue[0])):
-            key = self._queue.pop(0)
-            self._running[key] = self._pool.submit(_timed, self._job(key))
+            self._start(self._queue.pop(0))
+
+    def _start(self, key) -> None:
+        """Submit the job of `key` to the pool."""
+        self._running[key] = self._pool.submit(_timed, self._job(key))
 
     def wait(self, key) -> float:
         """The seconds the job of `key` ran in its worker, once it has finished (started now if it had not been);
@@ -125,14 +134,12 @@ class Ahead:
             if key not in self._queue:
                 raise KeyError(key)
             self._queue.remove(key)
-            self._running[key] = self._pool.submit(_timed, self._job(key))
+            self._start(key)
         while not self._running[key].done():
-            futures.wait([f for f in self._running.values() if not f.done()], return_when=futures.FIRST_COMPLETED)
+            concurrent.futures.wait([f for f in self._running.values() if not f.done()],
+                                    return_when=concurrent.futures.FIRST_COMPLETED)
             self.fill()
-        try:
-            secs, out = self._running.pop(key).result()
-        except Exception as e:  # a worker that died (memory, a signal) or a bug: say which job
-            raise HeadposeError(None, f"training {key} in a worker process failed: {e!r}") from e
+        secs, out = _outcome(self._running.pop(key), key)
         if out is not None:
             raise HeadposeError(out[1], out[2])
         self.fill()
