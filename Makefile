@@ -16,10 +16,13 @@ export OMP_NUM_THREADS ?= 2
 
 install: $(STAMP)
 
+# uv installs what pip would, from the same wheels (PIP_FIND_LINKS: where a torch wheel lies on disk), in a
+# fraction of pip's time: the install is part of every CI run
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet uv==0.13.15
+	$(VENV)/bin/uv pip install --quiet --python $(PY) $(if $(PIP_FIND_LINKS),--find-links $(PIP_FIND_LINKS)) \
+		torch==2.13.0 -e '.[dev]'
 	touch $(STAMP)
 
 corpus: install
@@ -70,8 +73,8 @@ PAPER_CORPUS ?= data/paper
 paper: install
 	$(VENV)/bin/headpose paper --corpus "$(PAPER_CORPUS)" $(if $(COMMIT),--commit)
 
-UNIT := OMP_NUM_THREADS=1 $(PY) -m pytest tests -q -n 2
-NBVAL := $(PY) -m pytest --nbval --nbval-current-env notebooks -q
+UNIT := OMP_NUM_THREADS=1 $(PY) -m pytest tests -q -n 2 --durations=10
+NBVAL := $(PY) -m pytest --nbval --nbval-current-env notebooks -q --durations=10
 
 unit: install
 	$(UNIT)

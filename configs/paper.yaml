@@ -31,5 +31,6 @@ N_LATENT: 3
 N_ENCODER_HIDDEN: 32
 BETA: 1.0
 N_SAMPLES: 16
+SEQUENCE_HOP: 12          # 09: our sequence CVAE's stride, the paper run's one stride
 # 10 live head: the causal models' stride (shares N_STEPS, N_HIDDEN, MAX_EPOCHS, PATIENCE, TRAIN_HOP)
 CAUSAL_HOP: 12

@@ -61,7 +61,8 @@ def test_the_parameters_cells_read_the_ci_sizes():
 
 
 PAPER_SIZES = {"N_STEPS": "n_steps", "SPAN_K": "span_k", "BLSTM_SPAN_K": "span_k", "TRAIN_HOP": "train_hop",
-               "CAUSAL_HOP": "train_hop", "N_HIDDEN": "n_hidden", "BLSTM_HIDDEN": "n_hidden", "N_LAYERS": "n_layers",
+               "CAUSAL_HOP": "train_hop", "SEQUENCE_HOP": "train_hop",
+               "N_HIDDEN": "n_hidden", "BLSTM_HIDDEN": "n_hidden", "N_LAYERS": "n_layers",
                "BATCH_SIZE": "batch_size", "MAX_EPOCHS": "max_epochs", "PATIENCE": "patience", "N_PRIOR": "n_prior",
                "N_MOTION_HIDDEN": "n_motion_hidden", "N_LATENT": "n_latent", "N_ENCODER_HIDDEN": "n_encoder_hidden",
                "BETA": "beta", "N_SAMPLES": "n_samples"}  # configs/paper.yaml's name: PaperConfig's field

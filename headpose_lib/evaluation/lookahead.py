@@ -41,7 +41,7 @@ class CurveSizes:
     n_steps: int = CI.n_steps
     span_k: int = CI.span_k       # the BLSTM's span
     train_hop: int = CI.train_hop
-    causal_hop: int = CI.causal_hop  # the causal models' stride: half the windows, as good at CI size (notebook 10)
+    causal_hop: int = CI.causal_hop  # the causal models' stride (notebook 10)
     n_hidden: int = CI.n_hidden   # BLSTM units per direction; the causal LSTM gets twice as many in its one direction
     n_layers: int = CI.n_layers
     batch_size: int = CI.batch_size

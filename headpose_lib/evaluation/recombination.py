@@ -2,8 +2,8 @@
 
 The paper presents an utterance to the network and "each resulting motion coefficient has 1 to k values, of
 which we take the mean": windows side by side, hop = n_steps, so a frame averages at most k predictions.
-`windows.predict_utterance` slides its windows by the training hop unless told otherwise (8 of 64 steps in
-the notebooks, so up to 8k predictions a frame; 12 of 129 in the paper run, up to 11k), and the mean of more
+`windows.predict_utterance` slides its windows by the training hop unless told otherwise (16 of 64 steps in
+the notebooks, so up to 4k predictions a frame; 12 of 129 in the paper run, up to 11k), and the mean of more
 predictions that disagree is smoother. `paper_predict` predicts the paper's way, with the same functions and
 hop = n_steps: only the last window, aligned to the end of the utterance, overlaps the one before it, so the
 frames of that overlap get up to 2k values. `compare` puts the two side by side on the same utterances.

@@ -37,7 +37,7 @@ predictor; its rows and cells are left out.
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -100,6 +100,7 @@ class Sizes:
     patience: int = CI.patience
     seed: int = CI.seed
     segment: int = CI.segment  # frames per latent of our sequence CVAE
+    sequence_hop: int = CI.sequence_hop  # stride between our sequence CVAE's training windows
 
 
 def _configs(sz: Sizes):
@@ -125,7 +126,8 @@ def ensure_sequence_cvae(corpus, setup: str, sz: Sizes, progress: bool = True):
     """Our sequence CVAE of a setup on the combined BLSTM of the same sizes, each trained first if need be."""
     tcfg, w, _, bm, _, _ = _configs(sz)
     mean = cache.ensure_blstm(corpus, setup, w, bm, tcfg, sz.batch_size, progress)
-    return ensure_ours(corpus, setup, w, sequence_config(sz), tcfg, sz.batch_size, sz.beta, mean, progress)
+    return ensure_ours(corpus, setup, replace(w, hop=sz.sequence_hop), sequence_config(sz), tcfg, sz.batch_size,
+                       sz.beta, mean, progress)
 
 
 def ensure_speech_prior(corpus, setup: str, sz: Sizes, progress: bool = True):
