@@ -82,10 +82,11 @@ unit: install
 nbval: install
 	$(NBVAL)
 
-# the unit tests run beside the notebooks, whose cells between trainings leave a core idle: the notebooks'
-# report comes as they run, the unit tests' (build/unit.log) once both have ended
+# the unit tests run beside the notebooks at a lower priority (nice 10): they take the core that the notebooks'
+# cells between trainings leave idle, not the cores a training uses. The notebooks' report comes as they run,
+# the unit tests' (build/unit.log) once both have ended
 test: install
-	@mkdir -p build; $(UNIT) -p no:cacheprovider > build/unit.log 2>&1 & unit=$$!; \
+	@mkdir -p build; nice -n 10 env $(UNIT) -p no:cacheprovider > build/unit.log 2>&1 & unit=$$!; \
 	$(NBVAL); nb=$$?; wait $$unit; u=$$?; echo "== the unit tests (tests/)"; cat build/unit.log; \
 	exit $$((nb || u))
 
