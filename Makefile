@@ -82,11 +82,14 @@ unit: install
 nbval: install
 	$(NBVAL)
 
-# the unit tests run beside the notebooks at a lower priority (nice 10): they take the core that the notebooks'
-# cells between trainings leave idle, not the cores a training uses. The notebooks' report comes as they run,
-# the unit tests' (build/unit.log) once both have ended
+# the unit tests run beside the notebooks at a lower priority: they take the core that the notebooks' cells
+# between trainings leave idle, not the cores a training uses. Jupyter starts each kernel in a session of its own,
+# and Linux shares the CPU between sessions (autogroup) before it looks at a process's nice, so the unit tests get
+# a session of their own too, at nice 10 (the plain nice counts where sessions are not grouped). The notebooks'
+# report comes as they run, the unit tests' (build/unit.log) once both have ended
 test: install
-	@mkdir -p build; nice -n 10 env $(UNIT) -p no:cacheprovider > build/unit.log 2>&1 & unit=$$!; \
+	@mkdir -p build; setsid -w sh -c '{ echo 10 > /proc/self/autogroup; } 2>/dev/null; exec nice -n 10 "$$@"' unit \
+	  env $(UNIT) -p no:cacheprovider > build/unit.log 2>&1 & unit=$$!; \
 	$(NBVAL); nb=$$?; wait $$unit; u=$$?; echo "== the unit tests (tests/)"; cat build/unit.log; \
 	exit $$((nb || u))
 

@@ -18,7 +18,7 @@ class CISizes:
     span_k: int = 9              # frames predicted per step, 1 <= k <= 29 (paper: 9)
     train_hop: int = 16          # stride between training windows (each frame in n_steps / hop = 4 of them)
     sequence_hop: int = 8        # our sequence CVAE's stride (notebooks 08-09): twice the windows, as it learns slower
-    causal_hop: int = 16         # stride between the causal models' training windows (notebook 10)
+    causal_hop: int = 32         # the causal models' stride (notebook 10; each frame in n_steps / hop = 2 windows)
     n_hidden: int = 32           # LSTM units per direction and layer
     n_layers: int = 2            # stacked LSTM layers
     n_motion_hidden: int = 16    # prior-motion BLSTM units per direction (notebook 06)

@@ -17,7 +17,6 @@ from math import gcd
 from pathlib import Path
 
 import numpy as np
-import scipy.signal
 import soundfile as sf
 
 from headpose_lib.core.atomic import atomic_path
@@ -33,6 +32,7 @@ def resample(samples: np.ndarray, sr: int, target_sr: int = SAMPLE_RATE) -> np.n
     if sr == target_sr:
         return np.asarray(samples, dtype=np.float32)
     g = gcd(sr, target_sr)
+    import scipy.signal  # here, not above: a process that only reads features never pays for importing it
     out = scipy.signal.resample_poly(np.asarray(samples, dtype=np.float32), target_sr // g, sr // g)
     return out.astype(np.float32, copy=False)  # (ceil(n * target_sr / sr),)
 

@@ -29,7 +29,6 @@ from typing import Iterable
 
 import numpy as np
 import scipy.fft
-import scipy.signal
 import scipy.sparse
 from numpy.lib.stride_tricks import sliding_window_view
 
@@ -70,6 +69,7 @@ def frame_starts(n_frames: int) -> np.ndarray:
 @lru_cache(maxsize=None)
 def hamming() -> np.ndarray:
     """Symmetric Hamming window, scipy.signal.get_window('hamming', 534, fftbins=False), shape (534,)."""
+    import scipy.signal  # here, not above: its import costs each process that reads features over a second
     return scipy.signal.get_window("hamming", WIN_LENGTH, fftbins=False).astype(np.float32)  # (534,)
 
 
