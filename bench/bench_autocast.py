@@ -1,7 +1,7 @@
 """Does bfloat16 autocast with a larger batch keep the result? Full CI-size training runs, float32 against bf16.
 
-Notebook 05's speaker_A BLSTM at the CI sizes (`core.sizes.CI`: n = 64, k = 9, 32 units, hop 16, patience 2, 8
-epochs) is trained from scratch with several seeds in each setting: float32 with batch 32, bf16 autocast with the same batch, and
+Notebook 05's speaker_A BLSTM at the CI sizes (`core.sizes.CI`: its window, units, stride, patience and epoch cap)
+is trained from scratch with several seeds in each setting: float32 with batch 32, bf16 autocast with the same batch, and
 bf16 with a larger batch (the same windows per epoch, fewer updates). It prints each run's best validation loss and wall time, the mean and
 spread over seeds of each setting, and whether each mean differs from float32's by less than the spread of the seeds.
 bf16 at batch 32 isolates the precision; bf16 at the larger batch is what `results/paper/` was trained with (a CPU with AMX

@@ -128,8 +128,7 @@ def _train_process(args, lead: bool) -> None:
                   f"{min(r['val_loss'] for r in h):.4g}; checkpoint {from_here(path)} "
                   f"({time.perf_counter() - t0:.0f} s)")
         return
-    hop = CI.sequence_hop if args.family in ("sequence_cvae", "speech_prior") else CI.train_hop
-    ci = {"n_steps": CI.n_steps, "span_k": CI.span_k, "hop": hop, "hidden": CI.n_hidden,
+    ci = {"n_steps": CI.n_steps, "span_k": CI.span_k, "hop": CI.hop_for(args.family), "hidden": CI.n_hidden,
           "layers": CI.n_layers, "batch_size": CI.batch_size}  # the defaults of a run from scratch
     for name, value in ci.items():
         if getattr(args, name) is None:
@@ -231,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f"frames predicted per step, BLSTM and CVAE (default {CI.span_k}; paper: 9)")
     tr.add_argument("--hop", type=int,
                     help=f"stride between training windows (default {CI.train_hop}, sequence_cvae and speech_prior "
-                         f"{CI.sequence_hop}; with --init, the model's)")
+                         f"{CI.sequence_hop}, causal {CI.causal_hop}: the notebooks'; with --init, the model's)")
     tr.add_argument("--hidden", type=int, help=f"LSTM units per direction and layer (default {CI.n_hidden})")
     tr.add_argument("--layers", type=int, help=f"stacked BLSTM layers (default {CI.n_layers})")
     tr.add_argument("--max-epochs", type=int, default=None, help="cap on epochs (default: run the protocol to its end)")

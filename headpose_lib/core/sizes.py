@@ -34,5 +34,10 @@ class CISizes:
     seed: int = 0                # seeds the initialisation and the shuffling
     n_alternatives: int = 8      # true alternatives per test utterance (synthetic corpus only)
 
+    def hop_for(self, family: str) -> int:
+        """The stride between a family's training windows (`headpose train`'s default, as the notebooks train it)."""
+        return {"sequence_cvae": self.sequence_hop, "speech_prior": self.sequence_hop,
+                "causal": self.causal_hop}.get(family, self.train_hop)
+
 
 CI = CISizes()

@@ -27,16 +27,18 @@ OURS_CODE = CODE + ("models/sequence_cvae.py", "training/sequence_cvae.py")     
 PRIOR_CODE = OURS_CODE + ("models/speech_prior.py", "training/speech_prior.py")   # speech_prior (notebook 09)
 
 
-# fingerprint -> the fingerprints of earlier code whose one-process training gives the same weights (see above)
-SAME_TRAINING: dict[str, tuple[str, ...]] = {
-    # protocol.train on several processes (training/distributed.py) and --device, one process training as before;
-    # then prepare's check of the track files (corpus/prepare.py `track_files`), which prepares the same poses;
-    # then scipy.signal imported where the Hamming window is made (features/filterbank.py), the same window
-    "522b56620e7353a6": ("b76fbd62a1118c97", "d1ece25b7a48c074", "8aff0d58088fd4fc"),   # CODE
-    "2975f83d2bfa082c": ("eda81aa6c215455b", "cffec585444bc6b4", "39c64c3bfd381db9"),   # LIVE_CODE
-    "e4d1537536e65eac": ("41593ddd30269b2b", "5df05f4438784fbe", "7350bf0d084d046a"),   # OURS_CODE
-    "946e68ec3557d444": ("84155773777e3e35", "f56923eec627fa80", "260bbb4df17162c5"),   # PRIOR_CODE
+# each group's fingerprints, newest first, all training as the newest does on one process (see above):
+# protocol.train on several processes (training/distributed.py) and --device, one process training as before;
+# then prepare's check of the track files (corpus/prepare.py `track_files`), which prepares the same poses;
+# then scipy.signal imported where the Hamming window is made (features/filterbank.py), the same window
+LINEAGE: dict[str, tuple[str, ...]] = {
+    "CODE": ("522b56620e7353a6", "b76fbd62a1118c97", "d1ece25b7a48c074", "8aff0d58088fd4fc"),
+    "LIVE_CODE": ("2975f83d2bfa082c", "eda81aa6c215455b", "cffec585444bc6b4", "39c64c3bfd381db9"),
+    "OURS_CODE": ("e4d1537536e65eac", "41593ddd30269b2b", "5df05f4438784fbe", "7350bf0d084d046a"),
+    "PRIOR_CODE": ("946e68ec3557d444", "84155773777e3e35", "f56923eec627fa80", "260bbb4df17162c5"),
 }
+# fingerprint -> the fingerprints of earlier code whose one-process training gives the same weights
+SAME_TRAINING: dict[str, tuple[str, ...]] = {newest: tuple(older) for newest, *older in LINEAGE.values()}
 
 
 def code_fingerprint(files: tuple[str, ...] = CODE) -> str:
